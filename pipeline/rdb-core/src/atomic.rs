@@ -1,0 +1,78 @@
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+use crate::{Error, Result};
+
+/// Writes `path` through a temporary file in the same folder and renames it
+/// into place once `write` has succeeded, so readers never see a partial file
+/// and a failed run leaves the previous good file untouched.
+pub fn write_atomic<T, E>(
+    path: &Path,
+    write: impl FnOnce(&mut BufWriter<File>) -> Result<T, E>,
+) -> Result<T, E>
+where
+    E: From<Error>,
+{
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let io = |op, source| Error::Io {
+        op,
+        path: path.to_path_buf(),
+        source,
+    };
+    std::fs::create_dir_all(dir).map_err(|e| Error::Io {
+        op: "create folder",
+        path: dir.to_path_buf(),
+        source: e,
+    })?;
+    let tmp = tempfile::Builder::new()
+        .prefix(".rdb-partial-")
+        .tempfile_in(dir)
+        .map_err(|e| Error::Io {
+            op: "create a temporary file in",
+            path: dir.to_path_buf(),
+            source: e,
+        })?;
+    let file = tmp.reopen().map_err(|e| io("write", e))?;
+    let mut w = BufWriter::new(file);
+    let value = write(&mut w)?;
+    w.flush().map_err(|e| io("write", e))?;
+    w.get_ref().sync_all().map_err(|e| io("write", e))?;
+    tmp.persist(path).map_err(|e| io("rename into", e.error))?;
+    Ok(value)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failed_write_keeps_the_old_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("out.txt");
+        std::fs::write(&path, "good").unwrap();
+        let r: Result<(), Error> = write_atomic(&path, |w| {
+            w.write_all(b"half").unwrap();
+            Err(Error::SingularHomography { det: 0.0 })
+        });
+        assert!(r.is_err());
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "good");
+        let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(leftovers.len(), 1, "the temporary file is removed");
+    }
+
+    #[test]
+    fn successful_write_replaces() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("sub/out.txt");
+        write_atomic::<_, Error>(&path, |w| {
+            w.write_all(b"new").unwrap();
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "new");
+    }
+}

@@ -1,0 +1,25 @@
+//! The shared vocabulary of the rdb pipeline.
+//!
+//! Every type that crosses a stage boundary lives here: the scene metadata
+//! written into each scene log, the per-frame agent states, the homography and
+//! its pixel convention, the Arrow schemas of the frame and agent tables, and
+//! the atomic-write helper every stage uses so that a failed run never leaves
+//! a half-written file behind.
+
+mod agents;
+mod atomic;
+mod color;
+mod error;
+mod hash;
+mod homography;
+mod scene;
+pub mod tables;
+pub mod topics;
+
+pub use agents::{AgentState, AgentStates};
+pub use atomic::write_atomic;
+pub use color::agent_rgb;
+pub use error::{Error, Result};
+pub use hash::{sha256_file, sha256_hex};
+pub use homography::{Homography, PixelConvention};
+pub use scene::{FramesSource, SceneMeta};
