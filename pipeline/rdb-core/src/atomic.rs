@@ -41,8 +41,22 @@ where
     let value = write(&mut w)?;
     w.flush().map_err(|e| io("write", e))?;
     w.get_ref().sync_all().map_err(|e| io("write", e))?;
+    publish_permissions(tmp.path()).map_err(|e| io("set permissions of", e))?;
     tmp.persist(path).map_err(|e| io("rename into", e.error))?;
     Ok(value)
+}
+
+/// Temporary files are created private (0600); outputs are for everyone to
+/// read, like any file the user's tools write.
+pub fn publish_permissions(path: &Path) -> std::io::Result<()> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o644))?;
+    }
+    #[cfg(not(unix))]
+    let _ = path;
+    Ok(())
 }
 
 #[cfg(test)]

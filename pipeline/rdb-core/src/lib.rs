@@ -17,7 +17,7 @@ pub mod tables;
 pub mod topics;
 
 pub use agents::{AgentState, AgentStates};
-pub use atomic::write_atomic;
+pub use atomic::{publish_permissions, write_atomic};
 pub use color::agent_rgb;
 pub use error::{Error, Result};
 pub use hash::{sha256_file, sha256_hex};

@@ -201,23 +201,32 @@ struct ControlPoint {
 }
 
 /// Parses the splines and samples each on the `step` grid by linear
-/// interpolation, one step past either end by linear extrapolation: the
-/// sampling that reproduces `world.txt` of UCY to 0.1 mm.
+/// interpolation, from its first to its last control frame each rounded to
+/// the nearest grid frame (extrapolating the end segments where rounding
+/// goes past them): the sampling that reproduces `world.txt` of UCY, row for
+/// row, to 0.1 mm.
 fn parse_vsp(path: &Path, text: &str, step: i64) -> Result<Vec<Observation>> {
-    // Text after " - " is a comment; blank lines carry nothing.
+    // Text after " - " is a comment; blank lines carry nothing. Obstacle
+    // sections (students003 ends with line and cylinder obstacles) follow the
+    // splines and are not agents.
     let mut lines = text
         .lines()
         .enumerate()
-        .map(|(i, l)| (i + 1, l.split(" - ").next().unwrap_or("").trim()))
-        .filter(|(_, l)| !l.is_empty());
+        .map(|(i, l)| {
+            let mut parts = l.splitn(2, " - ");
+            let data = parts.next().unwrap_or("").trim();
+            (i + 1, data, parts.next().unwrap_or(""))
+        })
+        .filter(|(_, l, _)| !l.is_empty())
+        .map(|(i, l, comment)| (i, l, comment.contains("obstacle")));
     let last_line = text.lines().count();
-    let (first, header) = lines
+    let (first, header, _) = lines
         .next()
         .ok_or_else(|| parse_err(path, 1, "empty file: expected the number of splines"))?;
     let count = integer(path, first, header.split_whitespace().next().unwrap_or(""), "number of splines")?;
     let mut out = Vec::new();
     for spline in 0..count {
-        let (line, head) = lines.next().ok_or_else(|| {
+        let (line, head, _) = lines.next().ok_or_else(|| {
             parse_err(
                 path,
                 last_line,
@@ -240,7 +249,7 @@ fn parse_vsp(path: &Path, text: &str, step: i64) -> Result<Vec<Observation>> {
         let k = integer(path, line, fields[0], "control point count")?;
         let mut points = Vec::with_capacity(k.max(0) as usize);
         for j in 0..k {
-            let (line, body) = lines.next().ok_or_else(|| {
+            let (line, body, _) = lines.next().ok_or_else(|| {
                 parse_err(
                     path,
                     last_line,
@@ -271,7 +280,7 @@ fn parse_vsp(path: &Path, text: &str, step: i64) -> Result<Vec<Observation>> {
         }
         sample_spline(&points, spline + 1, step, &mut out);
     }
-    if let Some((line, _)) = lines.next() {
+    if let Some((line, _, false)) = lines.next() {
         return Err(parse_err(
             path,
             line,
@@ -295,8 +304,8 @@ fn sample_spline(points: &[ControlPoint], id: i64, step: i64, out: &mut Vec<Obse
         }
         return;
     }
-    let start = (first.frame / step as f64).floor() as i64 * step;
-    let end = (last.frame / step as f64).ceil() as i64 * step;
+    let nearest = |f: f64| (f / step as f64 + 0.5).floor() as i64 * step;
+    let (start, end) = (nearest(first.frame), nearest(last.frame));
     let mut seg = 0;
     let mut f = start;
     while f <= end {
@@ -390,12 +399,13 @@ mod tests {
     }
 
     #[test]
-    fn vsp_interpolates_and_extrapolates_one_step() {
+    fn vsp_interpolates_and_extrapolates_to_the_nearest_grid_frame() {
         let body = "1\n3\n0 0 3 0\n10 -20 13 0\n30 -20 23 0\n";
         let (_d, p) = write(body, "c.vsp");
         let obs = read(&p, Format::Vsp, 10).unwrap();
         let frames: Vec<i64> = obs.iter().map(|o| o.frame).collect();
-        assert_eq!(frames, vec![0, 10, 20, 30]);
+        // 3 rounds down to 0 (extrapolated), 23 rounds down to 20 (interpolated).
+        assert_eq!(frames, vec![0, 10, 20]);
         assert_eq!(obs[0].position, Position::Centered { x: -3.0, y: 6.0 });
         assert_eq!(obs[1].position, Position::Centered { x: 7.0, y: -14.0 });
         assert_eq!(obs[2].position, Position::Centered { x: 24.0, y: -20.0 });

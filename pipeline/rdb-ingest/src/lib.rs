@@ -130,9 +130,9 @@ pub fn ingest_scene_dir(
         agents,
     };
     let jpeg = |img: &RgbImage, frame: i64| {
-        encode_jpeg(img).map_err(|source| Error::Image {
-            path: PathBuf::from(format!("{} frame {frame}", src.annotation.display())),
-            source,
+        encode_jpeg(img).map_err(|e| Error::Recording {
+            path: src.dir.clone(),
+            message: format!("frame {frame}: JPEG encoding failed: {e}"),
         })
     };
     let (frames, frames_source): (Vec<LogFrame>, FramesSource) = match &src.video {

@@ -39,10 +39,15 @@ pub fn render_frame(reference: &RgbImage, agents: &[AgentState], homography: Opt
     img
 }
 
-/// JPEG at the quality used for camera frames.
-pub fn encode_jpeg(img: &RgbImage) -> Result<Vec<u8>, image::ImageError> {
+/// JPEG at the quality used for camera frames (SIMD encoder: the `image`
+/// crate's own encoder was the slowest step of ingest).
+pub fn encode_jpeg(img: &RgbImage) -> Result<Vec<u8>, jpeg_encoder::EncodingError> {
     let mut out = Vec::with_capacity(img.len() / 8);
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, JPEG_QUALITY).encode_image(img)?;
+    let (w, h) = img.dimensions();
+    let too_big = || jpeg_encoder::EncodingError::BadImageData { length: img.len(), required: 0 };
+    let w = u16::try_from(w).map_err(|_| too_big())?;
+    let h = u16::try_from(h).map_err(|_| too_big())?;
+    jpeg_encoder::Encoder::new(&mut out, JPEG_QUALITY).encode(img.as_raw(), w, h, jpeg_encoder::ColorType::Rgb)?;
     Ok(out)
 }
 

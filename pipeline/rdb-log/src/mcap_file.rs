@@ -186,6 +186,7 @@ impl McapFile {
             .into_inner()
             .map_err(|e| io("write", e.into_error()))?;
         file.sync_all().map_err(|e| io("write", e))?;
+        rdb_core::publish_permissions(&tmp).map_err(|e| io("set permissions of", e))?;
         tmp.persist(&path).map_err(|e| io("rename into", e.error))?;
         Ok(())
     }

@@ -1,1 +1,294 @@
-//! placeholder
+//! A simulator of the RDB paper's tabletop task, whose data was never published.
+//!
+//! A top-down camera looks at a table with five coloured gears. A gripper
+//! visits the gears in a fixed colour order, hovering over each for a few
+//! steps and hiding it. Four configurations place the gears so that the
+//! visiting order runs clockwise around the table, the fifth anticlockwise.
+//! Each configuration is written as the MCAP recording a robot logger would
+//! produce: a camera channel of `foxglove.RawImage` and a gripper position
+//! channel in pixels. Everything is drawn from the seed: same seed, same bytes.
+
+use std::collections::BTreeMap;
+use std::f64::consts::TAU;
+use std::path::{Path, PathBuf};
+
+use foxglove::messages::{RawImage, Timestamp};
+use image::{Rgb, RgbImage};
+use imageproc::drawing::{draw_filled_circle_mut, draw_line_segment_mut};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use rdb_log::{GRIPPER_POSITION_SCHEMA, McapFile};
+use serde::Serialize;
+
+/// Camera topic of the simulated recordings.
+pub const CAMERA_TOPIC: &str = "/overhead_camera/image";
+/// Gripper position topic of the simulated recordings.
+pub const POSITION_TOPIC: &str = "/gripper/position";
+
+/// The gear colours, in the order the gripper visits them.
+pub const GEAR_COLORS: [[u8; 3]; 5] = [
+    [220, 40, 40],   // red
+    [240, 200, 30],  // yellow
+    [40, 170, 60],   // green
+    [40, 90, 220],   // blue
+    [160, 60, 190],  // purple
+];
+
+/// Knobs of the simulation.
+#[derive(Debug, Clone)]
+pub struct SimConfig {
+    /// Seed of every random draw.
+    pub seed: u64,
+    /// Frames per configuration.
+    pub frames: usize,
+    /// Side of the square camera image in pixels.
+    pub size: u32,
+    /// Camera rate.
+    pub fps: f64,
+    /// Steps the gripper hovers over each gear.
+    pub hover_steps: usize,
+    /// Gripper speed between gears, pixels per step.
+    pub speed: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            seed: 7,
+            frames: 1000,
+            size: 128,
+            fps: 10.0,
+            hover_steps: 6,
+            speed: 3.5,
+        }
+    }
+}
+
+/// One table layout.
+#[derive(Debug, Clone, Serialize)]
+pub struct Configuration {
+    /// Recording name (`cw1`..`cw4`, `acw`).
+    pub name: String,
+    /// Whether the colour order runs clockwise on screen.
+    pub clockwise: bool,
+    /// Gear centres (row, col) in visiting order.
+    pub gears: [(f64, f64); 5],
+}
+
+/// The five configurations of a seed: four clockwise, one anticlockwise.
+pub fn configurations(sim: &SimConfig) -> Vec<Configuration> {
+    let names = ["cw1", "cw2", "cw3", "cw4", "acw"];
+    names
+        .iter()
+        .enumerate()
+        .map(|(i, name)| {
+            let mut rng = ChaCha8Rng::seed_from_u64(sim.seed.wrapping_mul(1_000_003).wrapping_add(i as u64));
+            let clockwise = i < 4;
+            let c = f64::from(sim.size) / 2.0;
+            let phase = rng.random::<f64>() * TAU;
+            let gears = std::array::from_fn(|k| {
+                // Screen angle: increasing phi turns anticlockwise (row grows downwards).
+                let step = TAU / 5.0 * if clockwise { -1.0 } else { 1.0 };
+                let phi = phase + step * k as f64 + (rng.random::<f64>() - 0.5) * 0.35;
+                let r = c * (0.58 + (rng.random::<f64>() - 0.5) * 0.12);
+                (c - r * phi.sin(), c + r * phi.cos())
+            });
+            Configuration {
+                name: (*name).to_string(),
+                clockwise,
+                gears,
+            }
+        })
+        .collect()
+}
+
+/// The gripper's path: glide to the next gear in colour order, hover, repeat.
+pub fn gripper_path(config: &Configuration, sim: &SimConfig, rng: &mut ChaCha8Rng) -> Vec<(f64, f64)> {
+    let mut path = Vec::with_capacity(sim.frames);
+    let mut at = 0usize;
+    let noise = |rng: &mut ChaCha8Rng| (rng.random::<f64>() - 0.5) * 0.6;
+    while path.len() < sim.frames {
+        let (r0, c0) = config.gears[at];
+        for _ in 0..sim.hover_steps {
+            path.push((r0 + noise(rng), c0 + noise(rng)));
+        }
+        let next = (at + 1) % 5;
+        let (r1, c1) = config.gears[next];
+        let dist = ((r1 - r0).powi(2) + (c1 - c0).powi(2)).sqrt();
+        let steps = (dist / sim.speed).ceil().max(2.0) as usize;
+        for s in 1..steps {
+            // Smoothstep: the arm accelerates away and slows down over the target.
+            let t = s as f64 / steps as f64;
+            let e = t * t * (3.0 - 2.0 * t);
+            path.push((r0 + e * (r1 - r0) + noise(rng), c0 + e * (c1 - c0) + noise(rng)));
+        }
+        at = next;
+    }
+    path.truncate(sim.frames);
+    path
+}
+
+/// A fixed wood-grain table texture, drawn from the seed.
+fn table(sim: &SimConfig) -> RgbImage {
+    let mut rng = ChaCha8Rng::seed_from_u64(sim.seed ^ 0x7ab1e);
+    let grain: Vec<f64> = (0..sim.size).map(|_| rng.random::<f64>() * 14.0).collect();
+    RgbImage::from_fn(sim.size, sim.size, |x, y| {
+        let g = grain[y as usize] + ((f64::from(x) * 0.21 + f64::from(y) * 0.05).sin() * 4.0);
+        Rgb([(165.0 + g) as u8, (125.0 + g * 0.8) as u8, (85.0 + g * 0.5) as u8])
+    })
+}
+
+fn draw_gear(img: &mut RgbImage, (row, col): (f64, f64), color: [u8; 3], radius: f64) {
+    let (cx, cy) = (col.round() as i32, row.round() as i32);
+    for t in 0..8 {
+        let a = TAU * f64::from(t) / 8.0;
+        let tooth = ((col + radius * a.cos()).round() as i32, (row + radius * a.sin()).round() as i32);
+        draw_filled_circle_mut(img, tooth, (radius * 0.28).round() as i32, Rgb(color));
+    }
+    draw_filled_circle_mut(img, (cx, cy), (radius * 0.85).round() as i32, Rgb(color));
+    draw_filled_circle_mut(img, (cx, cy), (radius * 0.25).round() as i32, Rgb([60, 60, 60]));
+}
+
+fn draw_gripper(img: &mut RgbImage, (row, col): (f64, f64), radius: f64) {
+    let (cx, cy) = (col.round() as i32, row.round() as i32);
+    // Shadow, body, then the two fingers.
+    draw_filled_circle_mut(img, (cx + 2, cy + 2), radius.round() as i32, Rgb([90, 70, 50]));
+    draw_filled_circle_mut(img, (cx, cy), radius.round() as i32, Rgb([70, 72, 78]));
+    draw_filled_circle_mut(img, (cx, cy), (radius * 0.55).round() as i32, Rgb([120, 124, 130]));
+    let f = radius as f32;
+    for dx in [-0.45f32, 0.45] {
+        let x = col as f32 + dx * f;
+        draw_line_segment_mut(img, (x, row as f32 - f), (x, row as f32 + f), Rgb([230, 230, 235]));
+    }
+}
+
+/// The camera image at one step.
+pub fn render(background: &RgbImage, config: &Configuration, gripper: (f64, f64), size: u32) -> RgbImage {
+    let mut img = background.clone();
+    let gear_r = f64::from(size) * 0.055;
+    for (k, &g) in config.gears.iter().enumerate() {
+        draw_gear(&mut img, g, GEAR_COLORS[k], gear_r);
+    }
+    // Drawn last and larger than a gear: hovering hides the gear under it.
+    draw_gripper(&mut img, gripper, gear_r * 1.45);
+    img
+}
+
+#[derive(Serialize)]
+struct GripperPosition {
+    frame: i64,
+    row: f64,
+    col: f64,
+}
+
+/// Writes one configuration's recording.
+pub fn simulate(config: &Configuration, sim: &SimConfig, path: &Path) -> rdb_log::Result<()> {
+    // Each configuration's motion noise is its own stream of the run's seed.
+    let stream = config.name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
+    let mut rng = ChaCha8Rng::seed_from_u64(sim.seed ^ stream);
+    let path_px = gripper_path(config, sim, &mut rng);
+    let background = table(sim);
+    let images: Vec<RgbImage> = path_px.par_iter().map(|&g| render(&background, config, g, sim.size)).collect();
+    let mut file = McapFile::create(path)?;
+    let camera = file.add_foxglove_channel::<RawImage>(CAMERA_TOPIC)?;
+    let position = file.add_json_channel(POSITION_TOPIC, "rdb.GripperPosition", GRIPPER_POSITION_SCHEMA)?;
+    let mut info = BTreeMap::new();
+    info.insert("seed".to_string(), sim.seed.to_string());
+    info.insert("configuration".to_string(), config.name.clone());
+    info.insert("gears_rowcol".to_string(), serde_json::to_string(&config.gears).unwrap_or_default());
+    info.insert("fps".to_string(), sim.fps.to_string());
+    file.write_metadata("simulation", info)?;
+    for (i, (img, &(row, col))) in images.into_iter().zip(&path_px).enumerate() {
+        let t = (i as f64 * 1e9 / sim.fps).round() as u64;
+        let msg = RawImage {
+            timestamp: Some(Timestamp::new((t / 1_000_000_000) as u32, (t % 1_000_000_000) as u32)),
+            frame_id: "overhead_camera".to_string(),
+            width: sim.size,
+            height: sim.size,
+            encoding: "rgb8".to_string(),
+            step: sim.size * 3,
+            data: img.into_raw().into(),
+        };
+        file.write_foxglove(camera, t, &msg)?;
+        let pos = GripperPosition { frame: i as i64, row, col };
+        file.write_json(position, t, &pos)?;
+    }
+    file.finish()
+}
+
+/// Writes all five configurations into `dir` (`<name>.mcap`), in parallel.
+pub fn simulate_all(dir: &Path, sim: &SimConfig) -> rdb_log::Result<Vec<PathBuf>> {
+    configurations(sim)
+        .par_iter()
+        .map(|c| {
+            let path = dir.join(format!("{}.mcap", c.name));
+            simulate(c, sim, &path).map(|()| path)
+        })
+        .collect()
+}
+
+/// Total signed angle (radians) the path sweeps around the image centre,
+/// positive anticlockwise on screen: how the tests tell the direction from
+/// positions alone.
+pub fn swept_angle(path: &[(f64, f64)], size: u32) -> f64 {
+    let c = f64::from(size) / 2.0;
+    let angle = |&(row, col): &(f64, f64)| (c - row).atan2(col - c);
+    path.windows(2)
+        .map(|w| {
+            let d = angle(&w[1]) - angle(&w[0]);
+            (d + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI
+        })
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small() -> SimConfig {
+        SimConfig { frames: 120, ..SimConfig::default() }
+    }
+
+    #[test]
+    fn same_seed_same_bytes_and_other_seed_differs() {
+        let dir = tempfile::tempdir().unwrap();
+        let sim = small();
+        let c = &configurations(&sim)[0];
+        let (a, b, d) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"), dir.path().join("d.mcap"));
+        simulate(c, &sim, &a).unwrap();
+        simulate(c, &sim, &b).unwrap();
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        let other = SimConfig { seed: 8, ..small() };
+        simulate(&configurations(&other)[0], &other, &d).unwrap();
+        assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&d).unwrap());
+    }
+
+    #[test]
+    fn four_clockwise_one_anticlockwise_from_positions() {
+        let sim = SimConfig::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let swept: Vec<f64> = configurations(&sim)
+            .iter()
+            .map(|c| swept_angle(&gripper_path(c, &sim, &mut rng), sim.size))
+            .collect();
+        for s in &swept[..4] {
+            assert!(*s < -4.0 * TAU, "clockwise configurations sweep negative: {swept:?}");
+        }
+        assert!(swept[4] > 4.0 * TAU, "the test configuration sweeps positive: {swept:?}");
+    }
+
+    #[test]
+    fn hovering_hides_the_gear() {
+        let sim = SimConfig::default();
+        let c = &configurations(&sim)[0];
+        let bg = table(&sim);
+        let g = c.gears[2];
+        let hidden = render(&bg, c, g, sim.size);
+        let (x, y) = (g.1.round() as u32, g.0.round() as u32);
+        let px = hidden.get_pixel(x + 2, y + 2).0;
+        assert_ne!(px, GEAR_COLORS[2], "the gear's colour is not visible under the gripper");
+        let far = render(&bg, c, (5.0, 5.0), sim.size);
+        assert_eq!(far.get_pixel(x + 2, y + 2).0, GEAR_COLORS[2]);
+    }
+}

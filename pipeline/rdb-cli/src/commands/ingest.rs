@@ -1,0 +1,128 @@
+use std::path::PathBuf;
+
+use anyhow::Context;
+use rayon::prelude::*;
+use rdb_ingest::{IngestOutputs, IngestSummary, Job, Manifest, RecordingEntry, SceneEntry};
+
+use crate::progress::{bar, print_table};
+
+/// Ingest every source of the manifest, or one scene folder or recording.
+#[derive(Debug, clap::Args)]
+pub(crate) struct IngestCommand {
+    /// Recordings manifest (used when no --scene-dir or --recording is given).
+    #[arg(long, default_value = "recordings/manifest.toml")]
+    manifest: PathBuf,
+    /// One scene folder to ingest (ETH/UCY layout, optional scene.toml).
+    #[arg(long, conflicts_with = "recording", requires = "name")]
+    scene_dir: Option<PathBuf>,
+    /// One MCAP recording to ingest (camera and position channels).
+    #[arg(long, requires = "name")]
+    recording: Option<PathBuf>,
+    /// Name of the log written for --scene-dir or --recording.
+    #[arg(long)]
+    name: Option<String>,
+    /// Annotation file in the scene folder (overrides scene.toml).
+    #[arg(long, requires = "scene_dir")]
+    annotation: Option<String>,
+    /// A real video of the scene: its annotated frames are decoded with ffmpeg.
+    #[arg(long, requires = "scene_dir")]
+    video: Option<PathBuf>,
+    /// Camera topic of --recording.
+    #[arg(long, default_value = rdb_sim::CAMERA_TOPIC)]
+    camera_topic: String,
+    /// Position topic of --recording.
+    #[arg(long, default_value = rdb_sim::POSITION_TOPIC)]
+    position_topic: String,
+    /// Evaluation protocol the log serves (paper, benchmark, robot).
+    #[arg(long, default_value = "paper")]
+    protocol: String,
+    /// Folder of scene logs.
+    #[arg(long, default_value = "recordings/mcap")]
+    logs: PathBuf,
+    /// Folder of trajectory pictures.
+    #[arg(long, default_value = "reports/ingest")]
+    pictures: PathBuf,
+}
+
+impl IngestCommand {
+    pub(crate) fn run(self) -> anyhow::Result<()> {
+        let outputs = IngestOutputs {
+            logs: self.logs.clone(),
+            pictures: self.pictures.clone(),
+        };
+        let jobs = match (&self.scene_dir, &self.recording, &self.name) {
+            (Some(dir), _, Some(name)) => {
+                let overrides = rdb_ingest::SceneOverrides {
+                    annotation: self.annotation.clone(),
+                    video: self.video.clone(),
+                };
+                let s = rdb_ingest::ingest_scene_dir(dir, name, &overrides, &self.protocol, &outputs)
+                    .with_context(|| format!("ingesting scene folder {}", dir.display()))?;
+                print_summary(&[s]);
+                return Ok(());
+            }
+            (None, Some(path), Some(name)) => vec![Job::Recording(RecordingEntry {
+                name: name.clone(),
+                path: path.clone(),
+                camera_topic: self.camera_topic.clone(),
+                position_topic: self.position_topic.clone(),
+                protocol: self.protocol.clone(),
+            })],
+            _ => Manifest::load(&self.manifest)
+                .with_context(|| format!("reading manifest {}", self.manifest.display()))?
+                .jobs(),
+        };
+        let progress = bar(jobs.len(), "ingest");
+        let started = std::time::Instant::now();
+        // Largest scenes first, so the two cores finish together.
+        let results: Vec<anyhow::Result<IngestSummary>> = jobs
+            .par_iter()
+            .map(|job| {
+                let r = job.run(&outputs).with_context(|| format!("ingesting {}", describe(job)));
+                progress.inc(1);
+                progress.set_message(job.name().to_string());
+                r
+            })
+            .collect();
+        progress.finish_and_clear();
+        let mut done = Vec::new();
+        let mut failed = Vec::new();
+        for r in results {
+            match r {
+                Ok(s) => done.push(s),
+                Err(e) => failed.push(e),
+            }
+        }
+        print_summary(&done);
+        println!("{} logs in {:.1} s", done.len(), started.elapsed().as_secs_f64());
+        if let Some(first) = failed.into_iter().next() {
+            return Err(first);
+        }
+        Ok(())
+    }
+}
+
+fn describe(job: &Job) -> String {
+    match job {
+        Job::Scene(SceneEntry { name, dir, .. }) => format!("{name} from {}", dir.display()),
+        Job::Recording(RecordingEntry { name, path, .. }) => format!("{name} from {}", path.display()),
+    }
+}
+
+fn print_summary(done: &[IngestSummary]) {
+    let rows: Vec<Vec<String>> = done
+        .iter()
+        .map(|s| {
+            vec![
+                s.name.clone(),
+                s.frames.to_string(),
+                s.agents.to_string(),
+                s.observations.to_string(),
+                format!("{:?}", s.frames_source).to_lowercase(),
+                format!("{:.1}", s.seconds),
+                s.log.display().to_string(),
+            ]
+        })
+        .collect();
+    print_table(&["log", "frames", "agents", "observations", "frames from", "seconds", "written"], &rows);
+}

@@ -1,0 +1,67 @@
+//! One file per subcommand.
+
+mod bench;
+mod clahe;
+mod frames;
+mod ingest;
+mod simulate;
+
+use clap::{Parser, Subcommand};
+
+/// RDB trajectory prediction pipeline over MCAP logs.
+#[derive(Debug, Parser)]
+#[command(name = "rdb", version, about)]
+pub(crate) struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Turn scene folders and robot recordings into scene logs (recordings/mcap).
+    Ingest(ingest::IngestCommand),
+    /// Turn scene logs into 64x64 CLAHE frame tables and agent tables (recordings/tables).
+    Frames(frames::FramesCommand),
+    /// Write simulated recordings.
+    #[command(subcommand)]
+    Simulate(simulate::SimulateCommand),
+    /// Apply the pipeline's CLAHE to an image file (for comparison with other tools).
+    Clahe(clahe::ClaheCommand),
+    /// Benchmarks that print a table.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+impl Cli {
+    pub(crate) fn run(self) -> anyhow::Result<()> {
+        match self.command {
+            Command::Ingest(c) => c.run(),
+            Command::Frames(c) => c.run(),
+            Command::Simulate(c) => c.run(),
+            Command::Clahe(c) => c.run(),
+            Command::Bench(c) => c.run(),
+        }
+    }
+}
+
+/// CLAHE flags shared by `frames`, `clahe` and `bench`.
+#[derive(Debug, Clone, clap::Args)]
+pub(crate) struct ClaheArgs {
+    /// CLAHE clip limit (OpenCV's clipLimit).
+    #[arg(long, default_value_t = rdb_frames::ClaheParams::default().clip_limit)]
+    clip_limit: f64,
+    /// CLAHE tile grid, tiles across and down (OpenCV's tileGridSize).
+    #[arg(long, default_value_t = rdb_frames::ClaheParams::default().tiles.0)]
+    tiles: usize,
+}
+
+impl ClaheArgs {
+    fn params(&self) -> anyhow::Result<rdb_frames::ClaheParams> {
+        anyhow::ensure!(self.tiles > 0, "--tiles must be at least 1");
+        anyhow::ensure!(self.clip_limit >= 0.0, "--clip-limit must not be negative");
+        Ok(rdb_frames::ClaheParams {
+            clip_limit: self.clip_limit,
+            tiles: (self.tiles, self.tiles),
+        })
+    }
+}

@@ -1,0 +1,58 @@
+use std::path::PathBuf;
+
+use anyhow::Context;
+
+use crate::progress::print_table;
+
+/// Simulated recordings.
+#[derive(Debug, clap::Subcommand)]
+pub(crate) enum SimulateCommand {
+    /// The tabletop gripper task: five configurations, four clockwise, one anticlockwise.
+    Robot(RobotArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct RobotArgs {
+    /// Output folder of the recordings.
+    #[arg(long, default_value = "recordings/robot")]
+    out: PathBuf,
+    /// Seed of every random draw.
+    #[arg(long, default_value_t = rdb_sim::SimConfig::default().seed)]
+    seed: u64,
+    /// Frames per configuration.
+    #[arg(long, default_value_t = rdb_sim::SimConfig::default().frames)]
+    frames: usize,
+    /// Camera image side in pixels.
+    #[arg(long, default_value_t = rdb_sim::SimConfig::default().size)]
+    size: u32,
+}
+
+impl SimulateCommand {
+    pub(crate) fn run(self) -> anyhow::Result<()> {
+        let SimulateCommand::Robot(args) = self;
+        let sim = rdb_sim::SimConfig {
+            seed: args.seed,
+            frames: args.frames,
+            size: args.size,
+            ..rdb_sim::SimConfig::default()
+        };
+        let started = std::time::Instant::now();
+        let paths = rdb_sim::simulate_all(&args.out, &sim)
+            .with_context(|| format!("simulating into {}", args.out.display()))?;
+        let rows: Vec<Vec<String>> = rdb_sim::configurations(&sim)
+            .iter()
+            .zip(&paths)
+            .map(|(c, p)| {
+                vec![
+                    c.name.clone(),
+                    if c.clockwise { "clockwise" } else { "anticlockwise" }.to_string(),
+                    sim.frames.to_string(),
+                    p.display().to_string(),
+                ]
+            })
+            .collect();
+        print_table(&["configuration", "order", "frames", "written"], &rows);
+        println!("{} recordings in {:.1} s", paths.len(), started.elapsed().as_secs_f64());
+        Ok(())
+    }
+}
