@@ -63,7 +63,11 @@ pub struct BenchReport {
 fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|t| t.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_else(|| "unknown CPU".to_string());
     format!("{cpu}, {} threads (rayon)", rayon::current_num_threads())
 }
@@ -76,17 +80,32 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
 
 /// Measures each step of ingest and frames on one scene, and OpenCV's CLAHE beside ours.
 pub fn bench_ingest(config: &IngestBenchConfig) -> Result<BenchReport, Error> {
-    let src = rdb_ingest::SceneSource::load(&config.scene_dir, &rdb_ingest::SceneOverrides::default())?;
-    let (reference, _) = src
-        .reference
-        .as_ref()
-        .ok_or_else(|| Error::Other(format!("{} has no reference frame", config.scene_dir.display())))?;
-    let frames: Vec<_> = src.frames().into_iter().cycle().take(config.frames).collect();
+    let src =
+        rdb_ingest::SceneSource::load(&config.scene_dir, &rdb_ingest::SceneOverrides::default())?;
+    let (reference, _) = src.reference.as_ref().ok_or_else(|| {
+        Error::Other(format!(
+            "{} has no reference frame",
+            config.scene_dir.display()
+        ))
+    })?;
+    let frames: Vec<_> = src
+        .frames()
+        .into_iter()
+        .cycle()
+        .take(config.frames)
+        .collect();
     let n = frames.len();
     let threads = format!("{} threads", rayon::current_num_threads());
     let (w, h) = reference.dimensions();
     let mut rows = Vec::new();
-    let mut row = |step: &str, seconds: f64, note: String| rows.push(BenchRow { step: step.to_string(), frames: n, seconds, note });
+    let mut row = |step: &str, seconds: f64, note: String| {
+        rows.push(BenchRow {
+            step: step.to_string(),
+            frames: n,
+            seconds,
+            note,
+        })
+    };
 
     let (rendered, s) = timed(|| {
         frames
@@ -95,9 +114,18 @@ pub fn bench_ingest(config: &IngestBenchConfig) -> Result<BenchReport, Error> {
             .collect::<Vec<RgbImage>>()
     });
     row("render", s, format!("{w}x{h}, {threads}"));
-    let (jpegs, s) = timed(|| rendered.par_iter().map(rdb_ingest::encode_jpeg).collect::<Result<Vec<_>, _>>());
+    let (jpegs, s) = timed(|| {
+        rendered
+            .par_iter()
+            .map(rdb_ingest::encode_jpeg)
+            .collect::<Result<Vec<_>, _>>()
+    });
     let jpegs = jpegs.map_err(|e| Error::Other(e.to_string()))?;
-    row("jpeg encode", s, format!("quality {}, {threads}", rdb_ingest::JPEG_QUALITY));
+    row(
+        "jpeg encode",
+        s,
+        format!("quality {}, {threads}", rdb_ingest::JPEG_QUALITY),
+    );
     let (decoded, s) = timed(|| {
         jpegs
             .par_iter()
@@ -106,7 +134,12 @@ pub fn bench_ingest(config: &IngestBenchConfig) -> Result<BenchReport, Error> {
     });
     let decoded = decoded.map_err(|e| Error::Other(e.to_string()))?;
     row("jpeg decode", s, threads.clone());
-    let (small, s) = timed(|| decoded.par_iter().map(rdb_frames::resize).collect::<Result<Vec<_>, _>>());
+    let (small, s) = timed(|| {
+        decoded
+            .par_iter()
+            .map(rdb_frames::resize)
+            .collect::<Result<Vec<_>, _>>()
+    });
     let small = small.map_err(Error::Other)?;
     row("resize 64x64", s, format!("triangle, {threads}"));
     // One thread, like the OpenCV run below, so the two compare per core.
@@ -116,27 +149,49 @@ pub fn bench_ingest(config: &IngestBenchConfig) -> Result<BenchReport, Error> {
             .map(|i| rdb_frames::clahe_rgb(i.as_raw(), 64, 64, config.clahe))
             .collect::<Vec<_>>()
     });
-    let clahe_note = format!("clip {}, {}x{} tiles, 1 thread", config.clahe.clip_limit, config.clahe.tiles.0, config.clahe.tiles.1);
+    let clahe_note = format!(
+        "clip {}, {}x{} tiles, 1 thread",
+        config.clahe.clip_limit, config.clahe.tiles.0, config.clahe.tiles.1
+    );
     row("CLAHE (ours)", s, clahe_note.clone());
     let table_rows: Vec<FrameRow> = ours
         .iter()
         .enumerate()
-        .map(|(i, img)| FrameRow { frame: i as i64, timestamp_ns: i as u64, image: img.clone() })
+        .map(|(i, img)| FrameRow {
+            frame: i as i64,
+            timestamp_ns: i as u64,
+            image: img.clone(),
+        })
         .collect();
     let dir = tempfile::tempdir().map_err(|e| Error::Other(e.to_string()))?;
-    let (written, s) = timed(|| rdb_core::tables::write_frames(&dir.path().join("bench.frames.arrow"), "bench", &table_rows));
+    let (written, s) = timed(|| {
+        rdb_core::tables::write_frames(&dir.path().join("bench.frames.arrow"), "bench", &table_rows)
+    });
     written?;
     row("write frames table", s, "Arrow IPC, fsync".to_string());
 
     let (cv, cv_note) = opencv_clahe(config, dir.path(), &small, &ours);
     match cv {
         Some(seconds) => row("CLAHE (OpenCV)", seconds, cv_note),
-        None => rows.push(BenchRow { step: "CLAHE (OpenCV)".to_string(), frames: 0, seconds: f64::NAN, note: cv_note }),
+        None => rows.push(BenchRow {
+            step: "CLAHE (OpenCV)".to_string(),
+            frames: 0,
+            seconds: f64::NAN,
+            note: cv_note,
+        }),
     }
-    Ok(BenchReport { machine: machine(), rows })
+    Ok(BenchReport {
+        machine: machine(),
+        rows,
+    })
 }
 
-fn opencv_clahe(config: &IngestBenchConfig, dir: &Path, small: &[RgbImage], ours: &[Vec<u8>]) -> (Option<f64>, String) {
+fn opencv_clahe(
+    config: &IngestBenchConfig,
+    dir: &Path,
+    small: &[RgbImage],
+    ours: &[Vec<u8>],
+) -> (Option<f64>, String) {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../benches/clahe_opencv.py");
     let write = |name: &str, chunks: &mut dyn Iterator<Item = &[u8]>| -> std::io::Result<PathBuf> {
         let p = dir.join(name);
@@ -147,7 +202,10 @@ fn opencv_clahe(config: &IngestBenchConfig, dir: &Path, small: &[RgbImage], ours
         f.flush()?;
         Ok(p)
     };
-    let inputs = write("frames.raw", &mut small.iter().map(|i| i.as_raw().as_slice()));
+    let inputs = write(
+        "frames.raw",
+        &mut small.iter().map(|i| i.as_raw().as_slice()),
+    );
     let outputs = write("ours.raw", &mut ours.iter().map(|o| o.as_slice()));
     let (Ok(inputs), Ok(outputs)) = (inputs, outputs) else {
         return (None, "could not write the frames for OpenCV".to_string());
@@ -164,19 +222,47 @@ fn opencv_clahe(config: &IngestBenchConfig, dir: &Path, small: &[RgbImage], ours
         Ok(o) if o.status.success() => o,
         Ok(o) => {
             let err = String::from_utf8_lossy(&o.stderr);
-            return (None, format!("unavailable: {}", err.lines().last().unwrap_or("python failed")));
+            return (
+                None,
+                format!(
+                    "unavailable: {}",
+                    err.lines().last().unwrap_or("python failed")
+                ),
+            );
         }
         Err(e) => return (None, format!("unavailable: {e}")),
     };
     let text = String::from_utf8_lossy(&out.stdout);
     let value: Option<(f64, f64, String)> = (|| {
-        let seconds = text.split("\"seconds\": ").nth(1)?.split([',', '}']).next()?.trim().parse().ok()?;
-        let mad = text.split("\"mad\": ").nth(1)?.split([',', '}']).next()?.trim().parse().ok()?;
-        let version = text.split("\"opencv\": \"").nth(1)?.split('"').next()?.to_string();
+        let seconds = text
+            .split("\"seconds\": ")
+            .nth(1)?
+            .split([',', '}'])
+            .next()?
+            .trim()
+            .parse()
+            .ok()?;
+        let mad = text
+            .split("\"mad\": ")
+            .nth(1)?
+            .split([',', '}'])
+            .next()?
+            .trim()
+            .parse()
+            .ok()?;
+        let version = text
+            .split("\"opencv\": \"")
+            .nth(1)?
+            .split('"')
+            .next()?
+            .to_string();
         Some((seconds, mad, version))
     })();
     match value {
-        Some((seconds, mad, version)) => (Some(seconds), format!("cv2 {version}, 1 thread, mean |ours - OpenCV| = {mad:.4} grey levels")),
+        Some((seconds, mad, version)) => (
+            Some(seconds),
+            format!("cv2 {version}, 1 thread, mean |ours - OpenCV| = {mad:.4} grey levels"),
+        ),
         None => (None, format!("unreadable output: {}", text.trim())),
     }
 }

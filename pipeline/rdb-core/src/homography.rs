@@ -50,7 +50,7 @@ impl Homography {
         })
     }
 
-    fn to_plane(&self, row: f64, col: f64) -> [f64; 2] {
+    fn plane_of_pixel(&self, row: f64, col: f64) -> [f64; 2] {
         let (w, h) = (f64::from(self.width), f64::from(self.height));
         match self.convention {
             PixelConvention::RowCol => [row, col],
@@ -59,7 +59,7 @@ impl Homography {
         }
     }
 
-    fn from_plane(&self, p: [f64; 2]) -> (f64, f64) {
+    fn pixel_of_plane(&self, p: [f64; 2]) -> (f64, f64) {
         let (w, h) = (f64::from(self.width), f64::from(self.height));
         match self.convention {
             PixelConvention::RowCol => (p[0], p[1]),
@@ -70,13 +70,13 @@ impl Homography {
 
     /// Projects an image point (row, col) to the ground plane (x, y) in meters.
     pub fn pixel_to_world(&self, row: f64, col: f64) -> (f64, f64) {
-        let [x, y] = apply(&self.matrix, self.to_plane(row, col));
+        let [x, y] = apply(&self.matrix, self.plane_of_pixel(row, col));
         (x, y)
     }
 
     /// Projects a ground-plane point (x, y) in meters to the image (row, col).
     pub fn world_to_pixel(&self, x: f64, y: f64) -> (f64, f64) {
-        self.from_plane(apply(&self.inverse, [x, y]))
+        self.pixel_of_plane(apply(&self.inverse, [x, y]))
     }
 
     /// Pixels per meter on the ground at an image point: the scale at which
@@ -134,9 +134,8 @@ fn invert(m: &[[f64; 3]; 3]) -> Result<[[f64; 3]; 3]> {
     if !det.is_finite() || scale == 0.0 || det.abs() < 1e-12 * scale.powi(3) {
         return Err(Error::SingularHomography { det });
     }
-    let c = |r0: usize, r1: usize, c0: usize, c1: usize| {
-        m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0]
-    };
+    let c =
+        |r0: usize, r1: usize, c0: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
     let adj = [
         [c(1, 2, 1, 2), -c(0, 2, 1, 2), c(0, 1, 1, 2)],
         [-c(1, 2, 0, 2), c(0, 2, 0, 2), -c(0, 1, 0, 2)],
@@ -165,7 +164,10 @@ mod tests {
             let h = Homography::new(ETH, conv, 640, 480).unwrap();
             let (x, y) = h.pixel_to_world(327.0, 276.0);
             let (r, c) = h.world_to_pixel(x, y);
-            assert!((r - 327.0).abs() < 1e-9 && (c - 276.0).abs() < 1e-9, "{conv:?}");
+            assert!(
+                (r - 327.0).abs() < 1e-9 && (c - 276.0).abs() < 1e-9,
+                "{conv:?}"
+            );
         }
     }
 

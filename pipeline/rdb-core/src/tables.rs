@@ -117,7 +117,11 @@ pub fn write_frames(path: &Path, scene: &str, rows: &[FrameRow]) -> Result<()> {
         if r.image.len() != FRAME_BYTES {
             return Err(Error::Schema {
                 path: path.to_path_buf(),
-                message: format!("frame {} has {} bytes, not {FRAME_BYTES}", r.frame, r.image.len()),
+                message: format!(
+                    "frame {} has {} bytes, not {FRAME_BYTES}",
+                    r.frame,
+                    r.image.len()
+                ),
             });
         }
         bytes.extend_from_slice(&r.image);
@@ -133,7 +137,9 @@ pub fn write_frames(path: &Path, scene: &str, rows: &[FrameRow]) -> Result<()> {
     let columns: Vec<ArrayRef> = vec![
         Arc::new(StringArray::from(vec![scene; rows.len()])),
         Arc::new(Int64Array::from_iter_values(rows.iter().map(|r| r.frame))),
-        Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.timestamp_ns))),
+        Arc::new(UInt64Array::from_iter_values(
+            rows.iter().map(|r| r.timestamp_ns),
+        )),
         Arc::new(images),
     ];
     write_batch(path, frames_schema(scene), columns)
@@ -142,7 +148,9 @@ pub fn write_frames(path: &Path, scene: &str, rows: &[FrameRow]) -> Result<()> {
 /// Writes an agents table atomically.
 pub fn write_agents(path: &Path, scene: &str, rows: &[AgentRow]) -> Result<()> {
     let f64s = |f: fn(&AgentState) -> f64| -> ArrayRef {
-        Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| f(&r.state))))
+        Arc::new(Float64Array::from_iter_values(
+            rows.iter().map(|r| f(&r.state)),
+        ))
     };
     let opt = |f: fn(&AgentState) -> Option<f64>| -> ArrayRef {
         Arc::new(rows.iter().map(|r| f(&r.state)).collect::<Float64Array>())
@@ -150,8 +158,12 @@ pub fn write_agents(path: &Path, scene: &str, rows: &[AgentRow]) -> Result<()> {
     let columns: Vec<ArrayRef> = vec![
         Arc::new(StringArray::from(vec![scene; rows.len()])),
         Arc::new(Int64Array::from_iter_values(rows.iter().map(|r| r.frame))),
-        Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.timestamp_ns))),
-        Arc::new(Int64Array::from_iter_values(rows.iter().map(|r| r.state.id))),
+        Arc::new(UInt64Array::from_iter_values(
+            rows.iter().map(|r| r.timestamp_ns),
+        )),
+        Arc::new(Int64Array::from_iter_values(
+            rows.iter().map(|r| r.state.id),
+        )),
         f64s(|s| s.row),
         f64s(|s| s.col),
         f64s(|s| s.row_norm),
@@ -173,7 +185,11 @@ fn read_batches(path: &Path, expected: &Schema) -> Result<Vec<RecordBatch>> {
     if got.fields() != expected.fields() {
         return Err(Error::Schema {
             path: path.to_path_buf(),
-            message: format!("columns {:?}, expected {:?}", got.fields(), expected.fields()),
+            message: format!(
+                "columns {:?}, expected {:?}",
+                got.fields(),
+                expected.fields()
+            ),
         });
     }
     reader
@@ -266,7 +282,9 @@ mod tests {
             .map(|i| FrameRow {
                 frame: i * 10,
                 timestamp_ns: i as u64 * 400_000_000,
-                image: (0..FRAME_BYTES).map(|b| ((b as i64 + i) % 251) as u8).collect(),
+                image: (0..FRAME_BYTES)
+                    .map(|b| ((b as i64 + i) % 251) as u8)
+                    .collect(),
             })
             .collect();
         write_frames(&path, "s", &rows).unwrap();
@@ -287,8 +305,16 @@ mod tests {
             y_m: x_m,
         };
         let rows = vec![
-            AgentRow { frame: 0, timestamp_ns: 0, state: state(1, Some(3.0)) },
-            AgentRow { frame: 10, timestamp_ns: 5, state: state(2, None) },
+            AgentRow {
+                frame: 0,
+                timestamp_ns: 0,
+                state: state(1, Some(3.0)),
+            },
+            AgentRow {
+                frame: 10,
+                timestamp_ns: 5,
+                state: state(2, None),
+            },
         ];
         write_agents(&path, "s", &rows).unwrap();
         assert_eq!(read_agents(&path).unwrap(), rows);

@@ -48,8 +48,13 @@ pub fn clahe_plane(src: &[u8], width: usize, height: usize, params: ClaheParams,
     assert!(tx > 0 && ty > 0, "the tile grid should be at least 1x1");
     assert_eq!(src.len(), width * height);
     assert_eq!(out.len(), width * height);
-    let ext_w = if width % tx == 0 { width } else { width + tx - width % tx };
-    let ext_h = if height % ty == 0 { height } else { height + ty - height % ty };
+    // OpenCV extends both sides as soon as either is off the grid, by a whole
+    // tile where that side was already on it; matching that keeps us equal.
+    let (ext_w, ext_h) = if width.is_multiple_of(tx) && height.is_multiple_of(ty) {
+        (width, height)
+    } else {
+        (width + tx - width % tx, height + ty - height % ty)
+    };
     let (tile_w, tile_h) = (ext_w / tx, ext_h / ty);
     let tile_area = tile_w * tile_h;
     let clip = if params.clip_limit > 0.0 {
@@ -65,10 +70,18 @@ pub fn clahe_plane(src: &[u8], width: usize, height: usize, params: ClaheParams,
         for ti in 0..tx {
             hist.fill(0);
             for y in tj * tile_h..(tj + 1) * tile_h {
-                let sy = if y < height { y } else { reflect_101(y as isize, height) };
+                let sy = if y < height {
+                    y
+                } else {
+                    reflect_101(y as isize, height)
+                };
                 let row = &src[sy * width..(sy + 1) * width];
                 for x in ti * tile_w..(ti + 1) * tile_w {
-                    let sx = if x < width { x } else { reflect_101(x as isize, width) };
+                    let sx = if x < width {
+                        x
+                    } else {
+                        reflect_101(x as isize, width)
+                    };
                     hist[row[sx] as usize] += 1;
                 }
             }
@@ -85,8 +98,8 @@ pub fn clahe_plane(src: &[u8], width: usize, height: usize, params: ClaheParams,
                 for h in hist.iter_mut() {
                     *h += batch;
                 }
-                if residual != 0 {
-                    let step = (BINS / residual).max(1);
+                if let Some(step) = BINS.checked_div(residual) {
+                    let step = step.max(1);
                     let mut i = 0;
                     while i < BINS && residual > 0 {
                         hist[i] += 1;
@@ -132,8 +145,10 @@ pub fn clahe_plane(src: &[u8], width: usize, height: usize, params: ClaheParams,
             let v = src[y * width + x] as usize;
             let (c1, c2, xa) = cols[x];
             let xa1 = 1.0 - xa;
-            let top = f32::from(plane1[c1 * BINS + v]) * xa1 + f32::from(plane1[c2 * BINS + v]) * xa;
-            let bottom = f32::from(plane2[c1 * BINS + v]) * xa1 + f32::from(plane2[c2 * BINS + v]) * xa;
+            let top =
+                f32::from(plane1[c1 * BINS + v]) * xa1 + f32::from(plane1[c2 * BINS + v]) * xa;
+            let bottom =
+                f32::from(plane2[c1 * BINS + v]) * xa1 + f32::from(plane2[c2 * BINS + v]) * xa;
             out[y * width + x] = saturate(top * ya1 + bottom * ya);
         }
     }
@@ -178,10 +193,16 @@ mod tests {
     fn stretches_a_low_contrast_ramp() {
         let src: Vec<u8> = (0..64 * 64).map(|i| 100 + ((i % 64) / 8) as u8).collect();
         let mut out = vec![0u8; 64 * 64];
-        let params = ClaheParams { clip_limit: 40.0, tiles: (1, 1) };
+        let params = ClaheParams {
+            clip_limit: 40.0,
+            tiles: (1, 1),
+        };
         clahe_plane(&src, 64, 64, params, &mut out);
         let (lo, hi) = (out.iter().min().unwrap(), out.iter().max().unwrap());
-        assert!(hi - lo > 200, "a global equalisation spreads 8 levels over the range: {lo}..{hi}");
+        assert!(
+            hi - lo > 200,
+            "a global equalisation spreads 8 levels over the range: {lo}..{hi}"
+        );
         // Monotone: equalisation never swaps the order of two values.
         for w in src.iter().zip(&out).collect::<Vec<_>>().windows(2) {
             if w[0].0 < w[1].0 {
@@ -194,7 +215,16 @@ mod tests {
     fn sizes_off_the_grid_use_reflection() {
         let src: Vec<u8> = (0..50 * 37).map(|i| (i * 7 % 256) as u8).collect();
         let mut out = vec![0u8; 50 * 37];
-        clahe_plane(&src, 50, 37, ClaheParams { clip_limit: 2.0, tiles: (8, 8) }, &mut out);
+        clahe_plane(
+            &src,
+            50,
+            37,
+            ClaheParams {
+                clip_limit: 2.0,
+                tiles: (8, 8),
+            },
+            &mut out,
+        );
         assert_ne!(src, out);
     }
 

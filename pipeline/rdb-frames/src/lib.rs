@@ -69,20 +69,28 @@ pub struct FramesSummary {
 /// the shrink factor, so every source pixel contributes, as in an area filter.
 pub fn resize(img: &RgbImage) -> std::result::Result<RgbImage, String> {
     let (w, h) = img.dimensions();
-    let src = fir::images::ImageRef::new(w, h, img.as_raw(), fir::PixelType::U8x3).map_err(|e| e.to_string())?;
+    let src = fir::images::ImageRef::new(w, h, img.as_raw(), fir::PixelType::U8x3)
+        .map_err(|e| e.to_string())?;
     let side = FRAME_SIDE as u32;
     let mut dst = fir::images::Image::new(side, side, fir::PixelType::U8x3);
-    let options = fir::ResizeOptions::new().resize_alg(fir::ResizeAlg::Convolution(fir::FilterType::Bilinear));
+    let options = fir::ResizeOptions::new()
+        .resize_alg(fir::ResizeAlg::Convolution(fir::FilterType::Bilinear));
     fir::Resizer::new()
         .resize(&src, &mut dst, &options)
         .map_err(|e| e.to_string())?;
-    RgbImage::from_raw(side, side, dst.into_vec()).ok_or_else(|| "resize produced a short buffer".to_string())
+    RgbImage::from_raw(side, side, dst.into_vec())
+        .ok_or_else(|| "resize produced a short buffer".to_string())
 }
 
 /// Resizes to 64x64 and applies CLAHE: the bytes of one frames-table row.
 pub fn prepare(img: &RgbImage, config: &FramesConfig) -> std::result::Result<Vec<u8>, String> {
     let small = resize(img)?;
-    Ok(clahe_rgb(small.as_raw(), FRAME_SIDE, FRAME_SIDE, config.clahe))
+    Ok(clahe_rgb(
+        small.as_raw(),
+        FRAME_SIDE,
+        FRAME_SIDE,
+        config.clahe,
+    ))
 }
 
 /// Table paths of a log name.
@@ -94,7 +102,11 @@ pub fn table_paths(out_dir: &Path, name: &str) -> (PathBuf, PathBuf) {
 }
 
 /// Builds both tables of one scene log.
-pub fn build_tables(log_path: &Path, out_dir: &Path, config: &FramesConfig) -> Result<FramesSummary> {
+pub fn build_tables(
+    log_path: &Path,
+    out_dir: &Path,
+    config: &FramesConfig,
+) -> Result<FramesSummary> {
     let start = Instant::now();
     let log = SceneLog::open(log_path)?;
     let name = log.meta().name.clone();
@@ -104,13 +116,20 @@ pub fn build_tables(log_path: &Path, out_dir: &Path, config: &FramesConfig) -> R
     let frames: Vec<FrameRow> = messages
         .par_iter()
         .map(|m| {
-            let frame = *frame_of.get(&m.log_time).ok_or_else(|| Error::Inconsistent {
-                path: log_path.to_path_buf(),
-                message: format!("camera message {} at {} ns has no /agents message", m.sequence, m.log_time),
-            })?;
-            let img = rdb_log::decode_image(&m.schema, &m.data).map_err(|message| Error::Inconsistent {
-                path: log_path.to_path_buf(),
-                message: format!("camera message {}: {message}", m.sequence),
+            let frame = *frame_of
+                .get(&m.log_time)
+                .ok_or_else(|| Error::Inconsistent {
+                    path: log_path.to_path_buf(),
+                    message: format!(
+                        "camera message {} at {} ns has no /agents message",
+                        m.sequence, m.log_time
+                    ),
+                })?;
+            let img = rdb_log::decode_image(&m.schema, &m.data).map_err(|message| {
+                Error::Inconsistent {
+                    path: log_path.to_path_buf(),
+                    message: format!("camera message {}: {message}", m.sequence),
+                }
             })?;
             let image = prepare(&img, config).map_err(|message| Error::Inconsistent {
                 path: log_path.to_path_buf(),
@@ -153,7 +172,9 @@ pub fn clahe_file(input: &Path, output: &Path, params: ClaheParams) -> Result<()
         path: path.to_path_buf(),
         message: e.to_string(),
     };
-    let img = image::open(input).map_err(|e| image_err(input, e))?.into_rgb8();
+    let img = image::open(input)
+        .map_err(|e| image_err(input, e))?
+        .into_rgb8();
     let (w, h) = img.dimensions();
     let out = clahe_rgb(img.as_raw(), w as usize, h as usize, params);
     let out = RgbImage::from_raw(w, h, out).ok_or_else(|| Error::Inconsistent {
@@ -161,6 +182,7 @@ pub fn clahe_file(input: &Path, output: &Path, params: ClaheParams) -> Result<()
         message: "CLAHE changed the image size".to_string(),
     })?;
     rdb_core::write_atomic::<_, Error>(output, |f| {
-        out.write_to(f, image::ImageFormat::Png).map_err(|e| image_err(output, e))
+        out.write_to(f, image::ImageFormat::Png)
+            .map_err(|e| image_err(output, e))
     })
 }

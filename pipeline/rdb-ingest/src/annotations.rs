@@ -110,7 +110,11 @@ fn number(path: &Path, line: usize, field: &str, what: &str) -> Result<f64> {
         .parse()
         .map_err(|_| parse_err(path, line, format!("{what}: {field:?} is not a number")))?;
     if !v.is_finite() {
-        return Err(parse_err(path, line, format!("{what}: {field:?} is not finite")));
+        return Err(parse_err(
+            path,
+            line,
+            format!("{what}: {field:?} is not finite"),
+        ));
     }
     Ok(v)
 }
@@ -118,7 +122,11 @@ fn number(path: &Path, line: usize, field: &str, what: &str) -> Result<f64> {
 fn integer(path: &Path, line: usize, field: &str, what: &str) -> Result<i64> {
     let v = number(path, line, field, what)?;
     if v.fract() != 0.0 {
-        return Err(parse_err(path, line, format!("{what}: {field:?} is not a whole number")));
+        return Err(parse_err(
+            path,
+            line,
+            format!("{what}: {field:?} is not a whole number"),
+        ));
     }
     Ok(v as i64)
 }
@@ -168,21 +176,45 @@ fn parse_pixel_pos(path: &Path, text: &str) -> Result<Vec<Observation>> {
         return Err(parse_err(
             path,
             rows.last().map_or(1, |r| r.0),
-            format!("expected 4 rows (frame, id, row/H, col/W), found {}", rows.len()),
+            format!(
+                "expected 4 rows (frame, id, row/H, col/W), found {}",
+                rows.len()
+            ),
         ));
     }
     let n = rows[0].1.len();
     for (line, r) in &rows {
         if r.len() != n {
-            return Err(parse_err(path, *line, format!("{} columns, row 1 has {n}", r.len())));
+            return Err(parse_err(
+                path,
+                *line,
+                format!("{} columns, row 1 has {n}", r.len()),
+            ));
         }
     }
     (0..n)
         .map(|c| {
-            let col = |k: usize, what: &str| number(path, rows[k].0, rows[k].1[c], &format!("{what} of column {}", c + 1));
+            let col = |k: usize, what: &str| {
+                number(
+                    path,
+                    rows[k].0,
+                    rows[k].1[c],
+                    &format!("{what} of column {}", c + 1),
+                )
+            };
             Ok(Observation {
-                frame: integer(path, rows[0].0, rows[0].1[c], &format!("frame of column {}", c + 1))?,
-                id: integer(path, rows[1].0, rows[1].1[c], &format!("agent id of column {}", c + 1))?,
+                frame: integer(
+                    path,
+                    rows[0].0,
+                    rows[0].1[c],
+                    &format!("frame of column {}", c + 1),
+                )?,
+                id: integer(
+                    path,
+                    rows[1].0,
+                    rows[1].1[c],
+                    &format!("agent id of column {}", c + 1),
+                )?,
                 position: Position::Normalized {
                     row: col(2, "row")?,
                     col: col(3, "col")?,
@@ -223,7 +255,12 @@ fn parse_vsp(path: &Path, text: &str, step: i64) -> Result<Vec<Observation>> {
     let (first, header, _) = lines
         .next()
         .ok_or_else(|| parse_err(path, 1, "empty file: expected the number of splines"))?;
-    let count = integer(path, first, header.split_whitespace().next().unwrap_or(""), "number of splines")?;
+    let count = integer(
+        path,
+        first,
+        header.split_whitespace().next().unwrap_or(""),
+        "number of splines",
+    )?;
     let mut out = Vec::new();
     for spline in 0..count {
         let (line, head, _) = lines.next().ok_or_else(|| {
@@ -253,7 +290,10 @@ fn parse_vsp(path: &Path, text: &str, step: i64) -> Result<Vec<Observation>> {
                 parse_err(
                     path,
                     last_line,
-                    format!("spline {} ends after {j} of its {k} control points", spline + 1),
+                    format!(
+                        "spline {} ends after {j} of its {k} control points",
+                        spline + 1
+                    ),
                 )
             })?;
             let f: Vec<&str> = body.split_whitespace().collect();
@@ -261,7 +301,10 @@ fn parse_vsp(path: &Path, text: &str, step: i64) -> Result<Vec<Observation>> {
                 return Err(parse_err(
                     path,
                     line,
-                    format!("control point needs 4 fields (x y frame gaze), found {}", f.len()),
+                    format!(
+                        "control point needs 4 fields (x y frame gaze), found {}",
+                        f.len()
+                    ),
                 ));
             }
             let p = ControlPoint {
@@ -273,7 +316,11 @@ fn parse_vsp(path: &Path, text: &str, step: i64) -> Result<Vec<Observation>> {
             if let Some(prev) = points.last() {
                 let prev: &ControlPoint = prev;
                 if p.frame <= prev.frame {
-                    return Err(parse_err(path, line, format!("frame {} does not follow {}", p.frame, prev.frame)));
+                    return Err(parse_err(
+                        path,
+                        line,
+                        format!("frame {} does not follow {}", p.frame, prev.frame),
+                    ));
                 }
             }
             points.push(p);
@@ -299,7 +346,10 @@ fn sample_spline(points: &[ControlPoint], id: i64, step: i64, out: &mut Vec<Obse
             out.push(Observation {
                 frame: first.frame as i64,
                 id,
-                position: Position::Centered { x: first.x, y: first.y },
+                position: Position::Centered {
+                    x: first.x,
+                    y: first.y,
+                },
             });
         }
         return;
@@ -340,12 +390,20 @@ pub fn read_matrix(path: &Path) -> Result<[[f64; 3]; 3]> {
         .filter(|(_, f)| !f.is_empty())
         .collect();
     if rows.len() != 3 {
-        return Err(parse_err(path, rows.len().max(1), format!("expected 3 rows, found {}", rows.len())));
+        return Err(parse_err(
+            path,
+            rows.len().max(1),
+            format!("expected 3 rows, found {}", rows.len()),
+        ));
     }
     let mut m = [[0.0; 3]; 3];
     for (r, (line, fields)) in rows.iter().enumerate() {
         if fields.len() != 3 {
-            return Err(parse_err(path, *line, format!("expected 3 numbers, found {}", fields.len())));
+            return Err(parse_err(
+                path,
+                *line,
+                format!("expected 3 numbers, found {}", fields.len()),
+            ));
         }
         for (c, f) in fields.iter().enumerate() {
             m[r][c] = number(path, *line, f, "matrix entry")?;
@@ -373,29 +431,50 @@ mod tests {
     #[test]
     fn truncated_world_line_names_the_line() {
         let e = err("0\t1\t1.0\t2.0\n10\t1\t1.5\n", "world.txt", Format::World);
-        assert!(e.ends_with("world.txt:2: expected 4 fields, found 3"), "{e}");
+        assert!(
+            e.ends_with("world.txt:2: expected 4 fields, found 3"),
+            "{e}"
+        );
     }
 
     #[test]
     fn non_numeric_field_names_the_line() {
-        let e = err("0 1 1.0 0 2.0 0 0 0\n10 1 abc 0 2.0 0 0 0\n", "obsmat.txt", Format::Obsmat);
-        assert!(e.contains("obsmat.txt:2: field 3: \"abc\" is not a number"), "{e}");
+        let e = err(
+            "0 1 1.0 0 2.0 0 0 0\n10 1 abc 0 2.0 0 0 0\n",
+            "obsmat.txt",
+            Format::Obsmat,
+        );
+        assert!(
+            e.contains("obsmat.txt:2: field 3: \"abc\" is not a number"),
+            "{e}"
+        );
     }
 
     #[test]
     fn pixel_pos_ragged_row() {
-        let e = err("0,10\n1,1\n0.5,0.6\n0.1\n", "pixel_pos.csv", Format::PixelPos);
+        let e = err(
+            "0,10\n1,1\n0.5,0.6\n0.1\n",
+            "pixel_pos.csv",
+            Format::PixelPos,
+        );
         assert!(e.contains("pixel_pos.csv:4: 1 columns, row 1 has 2"), "{e}");
     }
 
     #[test]
     fn vsp_count_disagreeing_with_body() {
-        let body = "2 - the number of splines\n2 - Num of control points\n0 0 0 0 - p\n1 1 10 0 - p\n";
+        let body =
+            "2 - the number of splines\n2 - Num of control points\n0 0 0 0 - p\n1 1 10 0 - p\n";
         let e = err(body, "a.vsp", Format::Vsp);
-        assert!(e.contains("a.vsp:4: the header says 2 splines but the file ends after 1"), "{e}");
+        assert!(
+            e.contains("a.vsp:4: the header says 2 splines but the file ends after 1"),
+            "{e}"
+        );
         let body = "1 - the number of splines\n2 - n\n0 0 0 0\n1 1 10 0\n2 - n\n0 0 0 0\n";
         let e = err(body, "b.vsp", Format::Vsp);
-        assert!(e.contains("b.vsp:5: the header says 1 splines but more follow"), "{e}");
+        assert!(
+            e.contains("b.vsp:5: the header says 1 splines but more follow"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -63,8 +63,17 @@ fn timestamp_ns(frame: i64, fps: f64) -> u64 {
     (frame.max(0) as f64 / fps * 1e9).round() as u64
 }
 
-fn summary(name: &str, outputs: &IngestOutputs, frames: &[LogFrame], source: FramesSource, start: Instant) -> IngestSummary {
-    let ids: BTreeSet<i64> = frames.iter().flat_map(|f| f.states.agents.iter().map(|a| a.id)).collect();
+fn summary(
+    name: &str,
+    outputs: &IngestOutputs,
+    frames: &[LogFrame],
+    source: FramesSource,
+    start: Instant,
+) -> IngestSummary {
+    let ids: BTreeSet<i64> = frames
+        .iter()
+        .flat_map(|f| f.states.agents.iter().map(|a| a.id))
+        .collect();
     IngestSummary {
         name: name.to_string(),
         log: outputs.logs.join(format!("{name}.mcap")),
@@ -84,7 +93,10 @@ fn write_outputs(
     frames: &[LogFrame],
     outputs: &IngestOutputs,
 ) -> Result<()> {
-    let tracks: Vec<(i64, Vec<AgentState>)> = frames.iter().map(|f| (f.states.frame, f.states.agents.clone())).collect();
+    let tracks: Vec<(i64, Vec<AgentState>)> = frames
+        .iter()
+        .map(|f| (f.states.frame, f.states.agents.clone()))
+        .collect();
     let picture = draw_trajectories(reference, &tracks);
     let picture_path = outputs.pictures.join(format!("{}.png", meta.name));
     let log_path = outputs.logs.join(format!("{}.mcap", meta.name));
@@ -201,13 +213,19 @@ pub fn ingest_scene_dir(
             // A video without a reference frame: its first annotated frame stands in.
             let img = match frames.first().map(|f| &f.image) {
                 Some(CameraImage::Jpeg(j)) => image::load_from_memory(j)
-                    .map_err(|source| Error::Image { path: dir.to_path_buf(), source })?
+                    .map_err(|source| Error::Image {
+                        path: dir.to_path_buf(),
+                        source,
+                    })?
                     .into_rgb8(),
                 _ => RgbImage::new(src.width, src.height),
             };
             let mut png = Vec::new();
             img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-                .map_err(|source| Error::Image { path: dir.to_path_buf(), source })?;
+                .map_err(|source| Error::Image {
+                    path: dir.to_path_buf(),
+                    source,
+                })?;
             (img, png)
         }
     };
@@ -239,7 +257,11 @@ pub fn ingest_recording(
         })
         .collect();
     let reference = match frames.first().map(|f| &f.image) {
-        Some(CameraImage::Rgb8 { width, height, data }) => RgbImage::from_raw(*width, *height, data.clone()),
+        Some(CameraImage::Rgb8 {
+            width,
+            height,
+            data,
+        }) => RgbImage::from_raw(*width, *height, data.clone()),
         _ => None,
     }
     .ok_or_else(|| Error::Recording {
@@ -249,7 +271,10 @@ pub fn ingest_recording(
     let mut png = Vec::new();
     reference
         .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .map_err(|source| Error::Image { path: path.to_path_buf(), source })?;
+        .map_err(|source| Error::Image {
+            path: path.to_path_buf(),
+            source,
+        })?;
     let meta = SceneMeta {
         name: name.to_string(),
         fps: rec.fps,
@@ -263,7 +288,13 @@ pub fn ingest_recording(
         video_file: None,
     };
     write_outputs(&meta, &reference, &png, &frames, outputs)?;
-    Ok(summary(name, outputs, &frames, FramesSource::Recording, start))
+    Ok(summary(
+        name,
+        outputs,
+        &frames,
+        FramesSource::Recording,
+        start,
+    ))
 }
 
 /// One job of a manifest.

@@ -67,7 +67,12 @@ impl Manifest {
         for r in &mut m.recording {
             r.path = base.join(&r.path);
         }
-        let mut names: Vec<&str> = m.scene.iter().map(|s| s.name.as_str()).chain(m.recording.iter().map(|r| r.name.as_str())).collect();
+        let mut names: Vec<&str> = m
+            .scene
+            .iter()
+            .map(|s| s.name.as_str())
+            .chain(m.recording.iter().map(|r| r.name.as_str()))
+            .collect();
         names.sort_unstable();
         if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
             return Err(Error::Config {

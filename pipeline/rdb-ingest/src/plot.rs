@@ -16,8 +16,14 @@ pub fn draw_trajectories(reference: &RgbImage, frames: &[(i64, Vec<AgentState>)]
     }
     let mut paths: BTreeMap<i64, Vec<(f32, f32)>> = BTreeMap::new();
     for (_, agents) in frames {
-        for a in agents.iter().filter(|a| a.row.is_finite() && a.col.is_finite()) {
-            paths.entry(a.id).or_default().push((a.col as f32, a.row as f32));
+        for a in agents
+            .iter()
+            .filter(|a| a.row.is_finite() && a.col.is_finite())
+        {
+            paths
+                .entry(a.id)
+                .or_default()
+                .push((a.col as f32, a.row as f32));
         }
     }
     let thick = (img.width().max(img.height()) / 400).max(1) as i32;
@@ -31,7 +37,12 @@ pub fn draw_trajectories(reference: &RgbImage, frames: &[(i64, Vec<AgentState>)]
             }
         }
         if let Some(&(x, y)) = path.first() {
-            draw_filled_circle_mut(&mut img, (x.round() as i32, y.round() as i32), thick + 1, color);
+            draw_filled_circle_mut(
+                &mut img,
+                (x.round() as i32, y.round() as i32),
+                thick + 1,
+                color,
+            );
         }
     }
     img

@@ -12,7 +12,11 @@ const DEFAULT_HALF_WIDTH_PX: f64 = 7.0;
 
 /// Draws every agent as a person-sized figure (body and head, seen from
 /// above and in front) at its position, in its id's colour.
-pub fn render_frame(reference: &RgbImage, agents: &[AgentState], homography: Option<&Homography>) -> RgbImage {
+pub fn render_frame(
+    reference: &RgbImage,
+    agents: &[AgentState],
+    homography: Option<&Homography>,
+) -> RgbImage {
     let mut img = reference.clone();
     for a in agents {
         if !(a.row.is_finite() && a.col.is_finite()) {
@@ -31,9 +35,20 @@ pub fn render_frame(reference: &RgbImage, agents: &[AgentState], homography: Opt
         // The annotated point is where the person stands: the body rises above it.
         let body_cy = cy - body_h / 2;
         draw_filled_ellipse_mut(&mut img, (cx, body_cy), body_w, body_h, dark);
-        draw_filled_ellipse_mut(&mut img, (cx, body_cy), (body_w - 1).max(1), (body_h - 1).max(1), color);
+        draw_filled_ellipse_mut(
+            &mut img,
+            (cx, body_cy),
+            (body_w - 1).max(1),
+            (body_h - 1).max(1),
+            color,
+        );
         let head_cy = body_cy - body_h - head.round() as i32 + 1;
-        draw_filled_circle_mut(&mut img, (cx, head_cy), head.round() as i32, Rgb([235, 200, 170]));
+        draw_filled_circle_mut(
+            &mut img,
+            (cx, head_cy),
+            head.round() as i32,
+            Rgb([235, 200, 170]),
+        );
         draw_hollow_circle_mut(&mut img, (cx, head_cy), head.round() as i32, dark);
     }
     img
@@ -44,10 +59,18 @@ pub fn render_frame(reference: &RgbImage, agents: &[AgentState], homography: Opt
 pub fn encode_jpeg(img: &RgbImage) -> Result<Vec<u8>, jpeg_encoder::EncodingError> {
     let mut out = Vec::with_capacity(img.len() / 8);
     let (w, h) = img.dimensions();
-    let too_big = || jpeg_encoder::EncodingError::BadImageData { length: img.len(), required: 0 };
+    let too_big = || jpeg_encoder::EncodingError::BadImageData {
+        length: img.len(),
+        required: 0,
+    };
     let w = u16::try_from(w).map_err(|_| too_big())?;
     let h = u16::try_from(h).map_err(|_| too_big())?;
-    jpeg_encoder::Encoder::new(&mut out, JPEG_QUALITY).encode(img.as_raw(), w, h, jpeg_encoder::ColorType::Rgb)?;
+    jpeg_encoder::Encoder::new(&mut out, JPEG_QUALITY).encode(
+        img.as_raw(),
+        w,
+        h,
+        jpeg_encoder::ColorType::Rgb,
+    )?;
     Ok(out)
 }
 
@@ -60,7 +83,15 @@ mod tests {
     use super::*;
 
     fn agent(id: i64, row: f64, col: f64) -> AgentState {
-        AgentState { id, row, col, row_norm: 0.0, col_norm: 0.0, x_m: None, y_m: None }
+        AgentState {
+            id,
+            row,
+            col,
+            row_norm: 0.0,
+            col_norm: 0.0,
+            x_m: None,
+            y_m: None,
+        }
     }
 
     #[test]
@@ -70,7 +101,15 @@ mod tests {
         let a = render_frame(&base, &agents, None);
         let b = render_frame(&base, &agents, None);
         assert_eq!(a, b);
-        assert_ne!(a.get_pixel(30, 55), &Rgb([10, 10, 10]), "body drawn above the foot point");
-        assert_eq!(a.get_pixel(5, 5), &Rgb([10, 10, 10]), "background untouched");
+        assert_ne!(
+            a.get_pixel(30, 55),
+            &Rgb([10, 10, 10]),
+            "body drawn above the foot point"
+        );
+        assert_eq!(
+            a.get_pixel(5, 5),
+            &Rgb([10, 10, 10]),
+            "background untouched"
+        );
     }
 }

@@ -43,13 +43,18 @@ pub(crate) fn read_recording(path: &Path, topics: &RecordingTopics) -> Result<Re
         path: path.to_path_buf(),
         message,
     };
-    let first = camera.first().ok_or_else(|| bad(format!("no messages on {}", topics.camera)))?;
+    let first = camera
+        .first()
+        .ok_or_else(|| bad(format!("no messages on {}", topics.camera)))?;
     let (width, height) = first.image.dimensions();
     let mut frames = Vec::with_capacity(camera.len());
     let mut p = 0;
     for (index, cam) in camera.into_iter().enumerate() {
         if cam.image.dimensions() != (width, height) {
-            return Err(bad(format!("camera frame {index} changes size to {:?}", cam.image.dimensions())));
+            return Err(bad(format!(
+                "camera frame {index} changes size to {:?}",
+                cam.image.dimensions()
+            )));
         }
         // Zero-order hold: the latest position logged at or before the image.
         while p + 1 < positions.len() && positions[p + 1].0 <= cam.log_time {
@@ -78,11 +83,20 @@ pub(crate) fn read_recording(path: &Path, topics: &RecordingTopics) -> Result<Re
         frames.push((index as i64, cam.log_time, vec![agent], image));
     }
     if frames.is_empty() {
-        return Err(bad(format!("no camera frame has a position on {} before it", topics.position)));
+        return Err(bad(format!(
+            "no camera frame has a position on {} before it",
+            topics.position
+        )));
     }
-    let mut gaps: Vec<u64> = frames.windows(2).map(|w| w[1].1.saturating_sub(w[0].1)).collect();
+    let mut gaps: Vec<u64> = frames
+        .windows(2)
+        .map(|w| w[1].1.saturating_sub(w[0].1))
+        .collect();
     gaps.sort_unstable();
-    let fps = gaps.get(gaps.len() / 2).filter(|g| **g > 0).map_or(10.0, |g| 1e9 / *g as f64);
+    let fps = gaps
+        .get(gaps.len() / 2)
+        .filter(|g| **g > 0)
+        .map_or(10.0, |g| 1e9 / *g as f64);
     Ok(RecordingFrames {
         width,
         height,

@@ -62,7 +62,8 @@ impl SceneConfig {
 }
 
 const VIDEO_EXTENSIONS: [&str; 5] = ["avi", "mp4", "mkv", "mov", "webm"];
-const DEFAULT_ANNOTATIONS: [&str; 4] = ["obsmat.txt", "pixel_pos.csv", "world.txt", "annotation.vsp"];
+const DEFAULT_ANNOTATIONS: [&str; 4] =
+    ["obsmat.txt", "pixel_pos.csv", "world.txt", "annotation.vsp"];
 
 /// A scene folder resolved: annotations parsed, image size, homography and
 /// reference frame loaded.
@@ -161,7 +162,8 @@ impl SceneSource {
         }
         let format = Format::of(&annotation).ok_or_else(|| Error::Config {
             path: annotation.clone(),
-            message: "unknown annotation format (expected obsmat.txt, world.txt, *.csv or *.vsp)".to_string(),
+            message: "unknown annotation format (expected obsmat.txt, world.txt, *.csv or *.vsp)"
+                .to_string(),
         })?;
         let video = overrides
             .video
@@ -191,13 +193,18 @@ impl SceneSource {
             }
             (None, None) => {
                 let p = dir.join("H.txt");
-                p.exists().then(|| annotations::read_matrix(&p).map(|m| (m, p))).transpose()?
+                p.exists()
+                    .then(|| annotations::read_matrix(&p).map(|m| (m, p)))
+                    .transpose()?
             }
         };
-        let convention = config.homography_convention.unwrap_or(PixelConvention::RowCol);
+        let convention = config
+            .homography_convention
+            .unwrap_or(PixelConvention::RowCol);
         let homography = matrix
             .map(|(m, path)| {
-                Homography::new(m, convention, width, height).map_err(|source| Error::Homography { path, source })
+                Homography::new(m, convention, width, height)
+                    .map_err(|source| Error::Homography { path, source })
             })
             .transpose()?;
 
@@ -208,7 +215,8 @@ impl SceneSource {
                 path: dir.join("H.txt"),
             });
         }
-        let observations = annotations::read(&annotation, format, config.annotation_step.unwrap_or(10))?;
+        let observations =
+            annotations::read(&annotation, format, config.annotation_step.unwrap_or(10))?;
         if observations.is_empty() {
             return Err(Error::Parse {
                 path: annotation,

@@ -19,12 +19,30 @@ fn video_err(path: &Path, message: impl Into<String>) -> Error {
 /// Width and height of a video's first stream, through ffprobe.
 pub fn probe(path: &Path) -> Result<(u32, u32)> {
     let out = Command::new("ffprobe")
-        .args(["-v", "error", "-select_streams", "v:0", "-show_entries", "stream=width,height", "-of", "csv=p=0"])
+        .args([
+            "-v",
+            "error",
+            "-select_streams",
+            "v:0",
+            "-show_entries",
+            "stream=width,height",
+            "-of",
+            "csv=p=0",
+        ])
         .arg(path)
         .output()
-        .map_err(|e| video_err(path, format!("cannot run ffprobe (is ffmpeg installed?): {e}")))?;
+        .map_err(|e| {
+            video_err(
+                path,
+                format!("cannot run ffprobe (is ffmpeg installed?): {e}"),
+            )
+        })?;
     let text = String::from_utf8_lossy(&out.stdout);
-    let dims: Vec<u32> = text.trim().split(',').filter_map(|v| v.trim().parse().ok()).collect();
+    let dims: Vec<u32> = text
+        .trim()
+        .split(',')
+        .filter_map(|v| v.trim().parse().ok())
+        .collect();
     if !out.status.success() || dims.len() != 2 {
         let stderr = String::from_utf8_lossy(&out.stderr);
         let reason = stderr.lines().last().unwrap_or("no video stream");
@@ -46,17 +64,33 @@ pub fn decode_frames(path: &Path, wanted: &BTreeSet<i64>) -> Result<Vec<(i64, Rg
     if let Some(&first) = wanted.first()
         && first < 0
     {
-        return Err(video_err(path, format!("annotated frame {first} is negative")));
+        return Err(video_err(
+            path,
+            format!("annotated frame {first} is negative"),
+        ));
     }
     let mut child = Command::new("ffmpeg")
         .args(["-v", "error", "-nostdin", "-i"])
         .arg(path)
-        .args(["-map", "0:v:0", "-fps_mode", "passthrough", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+        .args([
+            "-map",
+            "0:v:0",
+            "-fps_mode",
+            "passthrough",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgb24",
+            "-",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .map_err(|e| video_err(path, format!("cannot run ffmpeg: {e}")))?;
-    let mut stdout = child.stdout.take().ok_or_else(|| video_err(path, "no ffmpeg output"))?;
+    let mut stdout = child
+        .stdout
+        .take()
+        .ok_or_else(|| video_err(path, "no ffmpeg output"))?;
     let size = w as usize * h as usize * 3;
     let mut buf = vec![0u8; size];
     let mut out = Vec::with_capacity(wanted.len());
@@ -66,7 +100,8 @@ pub fn decode_frames(path: &Path, wanted: &BTreeSet<i64>) -> Result<Vec<(i64, Rg
             break;
         }
         if wanted.contains(&index) {
-            let img = RgbImage::from_raw(w, h, buf.clone()).ok_or_else(|| video_err(path, "bad frame size"))?;
+            let img = RgbImage::from_raw(w, h, buf.clone())
+                .ok_or_else(|| video_err(path, "bad frame size"))?;
             out.push((index, img));
         }
         index += 1;

@@ -17,5 +17,4 @@ pub use scene_log::{CameraImage, LogFrame, SceneLog, SceneLogWriter};
 /// JSON Schema of `/agents` messages, from `schemas/`.
 pub const AGENT_STATES_SCHEMA: &str = include_str!("../../../schemas/rdb.AgentStates.json");
 /// JSON Schema of the simulator's `/gripper/position` messages, from `schemas/`.
-pub const GRIPPER_POSITION_SCHEMA: &str =
-    include_str!("../../../schemas/rdb.GripperPosition.json");
+pub const GRIPPER_POSITION_SCHEMA: &str = include_str!("../../../schemas/rdb.GripperPosition.json");

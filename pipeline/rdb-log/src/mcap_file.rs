@@ -83,13 +83,23 @@ impl McapFile {
             .map_err(self.err())?;
         let id = self
             .writer
-            .add_channel(schema_id, topic, &T::get_message_encoding(), &BTreeMap::new())
+            .add_channel(
+                schema_id,
+                topic,
+                &T::get_message_encoding(),
+                &BTreeMap::new(),
+            )
             .map_err(self.err())?;
         Ok(ChannelId(id))
     }
 
     /// Adds a JSON channel with a JSON Schema.
-    pub fn add_json_channel(&mut self, topic: &str, schema_name: &str, schema: &str) -> Result<ChannelId> {
+    pub fn add_json_channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &str,
+    ) -> Result<ChannelId> {
         let schema_id = self
             .writer
             .add_schema(schema_name, "jsonschema", schema.as_bytes())
@@ -118,7 +128,12 @@ impl McapFile {
     }
 
     /// Writes a Foxglove message at `log_time` (ns).
-    pub fn write_foxglove<T: foxglove::Encode>(&mut self, channel: ChannelId, log_time: u64, msg: &T) -> Result<()> {
+    pub fn write_foxglove<T: foxglove::Encode>(
+        &mut self,
+        channel: ChannelId,
+        log_time: u64,
+        msg: &T,
+    ) -> Result<()> {
         let mut buf = std::mem::take(&mut self.buf);
         buf.clear();
         if let Some(n) = msg.encoded_len() {
@@ -135,7 +150,12 @@ impl McapFile {
     }
 
     /// Writes a JSON message at `log_time` (ns).
-    pub fn write_json<T: Serialize>(&mut self, channel: ChannelId, log_time: u64, msg: &T) -> Result<()> {
+    pub fn write_json<T: Serialize>(
+        &mut self,
+        channel: ChannelId,
+        log_time: u64,
+        msg: &T,
+    ) -> Result<()> {
         let data = serde_json::to_vec(msg).map_err(|e| Error::BadRecord {
             path: self.path.clone(),
             record: format!("message {}", self.sequence),
@@ -168,7 +188,10 @@ impl McapFile {
     /// Writes the summary, syncs the file and renames it into place.
     pub fn finish(self) -> Result<()> {
         let McapFile {
-            path, tmp, mut writer, ..
+            path,
+            tmp,
+            mut writer,
+            ..
         } = self;
         let io = |op, source| {
             Error::Core(rdb_core::Error::Io {

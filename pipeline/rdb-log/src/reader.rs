@@ -68,7 +68,12 @@ impl McapRecording {
 
     /// Every topic, sorted.
     pub fn topics(&self) -> Vec<String> {
-        let mut t: Vec<String> = self.summary.channels.values().map(|c| c.topic.clone()).collect();
+        let mut t: Vec<String> = self
+            .summary
+            .channels
+            .values()
+            .map(|c| c.topic.clone())
+            .collect();
         t.sort();
         t
     }
@@ -103,7 +108,12 @@ impl McapRecording {
                 out.push(RawMessage {
                     log_time: m.log_time,
                     sequence: m.sequence,
-                    schema: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+                    schema: m
+                        .channel
+                        .schema
+                        .as_ref()
+                        .map(|s| s.name.clone())
+                        .unwrap_or_default(),
                     data: m.data.into_owned(),
                 });
             }
@@ -112,7 +122,10 @@ impl McapRecording {
     }
 
     /// Every message of a JSON topic, decoded.
-    pub fn json_messages<T: serde::de::DeserializeOwned>(&self, topic: &str) -> Result<Vec<(u64, T)>> {
+    pub fn json_messages<T: serde::de::DeserializeOwned>(
+        &self,
+        topic: &str,
+    ) -> Result<Vec<(u64, T)>> {
         self.messages(topic)?
             .into_iter()
             .map(|m| {
@@ -146,28 +159,39 @@ impl McapRecording {
             .collect()
     }
 
+    fn mcap_err(&self) -> impl Fn(mcap::McapError) -> Error + '_ {
+        |source| Error::Mcap {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
     /// The entries of the metadata record `name`, if present.
     pub fn metadata(&self, name: &str) -> Result<Option<BTreeMap<String, String>>> {
-        for index in self.summary.metadata_indexes.iter().filter(|i| i.name == name) {
-            let record = mcap::read::metadata(&self.bytes, index).map_err(|source| Error::Mcap {
-                path: self.path.clone(),
-                source,
-            })?;
-            return Ok(Some(record.metadata));
-        }
-        Ok(None)
+        let Some(index) = self
+            .summary
+            .metadata_indexes
+            .iter()
+            .find(|i| i.name == name)
+        else {
+            return Ok(None);
+        };
+        let record = mcap::read::metadata(&self.bytes, index).map_err(self.mcap_err())?;
+        Ok(Some(record.metadata))
     }
 
     /// The data of the attachment `name`, if present.
     pub fn attachment(&self, name: &str) -> Result<Option<Vec<u8>>> {
-        for index in self.summary.attachment_indexes.iter().filter(|i| i.name == name) {
-            let a = mcap::read::attachment(&self.bytes, index).map_err(|source| Error::Mcap {
-                path: self.path.clone(),
-                source,
-            })?;
-            return Ok(Some(a.data.into_owned()));
-        }
-        Ok(None)
+        let Some(index) = self
+            .summary
+            .attachment_indexes
+            .iter()
+            .find(|i| i.name == name)
+        else {
+            return Ok(None);
+        };
+        let a = mcap::read::attachment(&self.bytes, index).map_err(self.mcap_err())?;
+        Ok(Some(a.data.into_owned()))
     }
 }
 
@@ -194,7 +218,11 @@ pub fn decode_image(schema: &str, data: &[u8]) -> std::result::Result<RgbImage, 
                 "mono8" => 1,
                 other => return Err(format!("unsupported raw image encoding {other:?}")),
             };
-            let step = if msg.step == 0 { w * channels } else { msg.step as usize };
+            let step = if msg.step == 0 {
+                w * channels
+            } else {
+                msg.step as usize
+            };
             if step < w * channels || msg.data.len() < step * h {
                 return Err(format!(
                     "raw image of {w}x{h} {} needs {} bytes, has {}",

@@ -53,7 +53,10 @@ pub struct SceneLogWriter {
 }
 
 fn timestamp(ns: u64) -> Option<Timestamp> {
-    Some(Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32))
+    Some(Timestamp::new(
+        (ns / 1_000_000_000) as u32,
+        (ns % 1_000_000_000) as u32,
+    ))
 }
 
 fn agent_color(id: i64, alpha: f64) -> Color {
@@ -65,7 +68,8 @@ impl SceneLogWriter {
     /// Starts a scene log at `path` with its metadata record and reference frame.
     pub fn create(path: &Path, meta: &SceneMeta, reference_png: Option<&[u8]>) -> Result<Self> {
         let mut file = McapFile::create(path)?;
-        let agents = file.add_json_channel(topics::AGENTS, "rdb.AgentStates", AGENT_STATES_SCHEMA)?;
+        let agents =
+            file.add_json_channel(topics::AGENTS, "rdb.AgentStates", AGENT_STATES_SCHEMA)?;
         let overlay = file.add_foxglove_channel::<ImageAnnotations>(topics::AGENTS_OVERLAY)?;
         let world = match meta.homography {
             Some(_) => Some(file.add_foxglove_channel::<SceneUpdate>(topics::AGENTS_WORLD)?),
@@ -93,7 +97,11 @@ impl SceneLogWriter {
         let frame_id = topics::CAMERA_FRAME_ID.to_string();
         match &frame.image {
             CameraImage::Jpeg(data) | CameraImage::Png(data) => {
-                let format = if matches!(frame.image, CameraImage::Jpeg(_)) { "jpeg" } else { "png" };
+                let format = if matches!(frame.image, CameraImage::Jpeg(_)) {
+                    "jpeg"
+                } else {
+                    "png"
+                };
                 let msg = CompressedImage {
                     timestamp: stamp,
                     frame_id,
@@ -102,13 +110,18 @@ impl SceneLogWriter {
                 };
                 let ch = match self.compressed {
                     Some(ch) => ch,
-                    None => *self
-                        .compressed
-                        .insert(self.file.add_foxglove_channel::<CompressedImage>(topics::CAMERA)?),
+                    None => *self.compressed.insert(
+                        self.file
+                            .add_foxglove_channel::<CompressedImage>(topics::CAMERA)?,
+                    ),
                 };
                 self.file.write_foxglove(ch, t, &msg)?;
             }
-            CameraImage::Rgb8 { width, height, data } => {
+            CameraImage::Rgb8 {
+                width,
+                height,
+                data,
+            } => {
                 let msg = RawImage {
                     timestamp: stamp,
                     frame_id,
@@ -131,7 +144,8 @@ impl SceneLogWriter {
         let overlay = self.overlay(&frame.states);
         self.file.write_foxglove(self.overlay, t, &overlay)?;
         if let Some(world) = self.world {
-            self.file.write_foxglove(world, t, &world_update(&frame.states))?;
+            self.file
+                .write_foxglove(world, t, &world_update(&frame.states))?;
         }
         Ok(())
     }
@@ -194,9 +208,18 @@ fn world_update(states: &AgentStates) -> SceneUpdate {
             spheres: vec![SpherePrimitive {
                 pose: Some(Pose {
                     position: Some(Vector3 { x, y, z: 0.85 }),
-                    orientation: Some(Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }),
+                    orientation: Some(Quaternion {
+                        x: 0.0,
+                        y: 0.0,
+                        z: 0.0,
+                        w: 1.0,
+                    }),
                 }),
-                size: Some(Vector3 { x: 0.5, y: 0.5, z: 1.7 }),
+                size: Some(Vector3 {
+                    x: 0.5,
+                    y: 0.5,
+                    z: 1.7,
+                }),
                 color: Some(agent_color(a.id, 0.9)),
             }],
             ..Default::default()

@@ -28,11 +28,11 @@ pub const POSITION_TOPIC: &str = "/gripper/position";
 
 /// The gear colours, in the order the gripper visits them.
 pub const GEAR_COLORS: [[u8; 3]; 5] = [
-    [220, 40, 40],   // red
-    [240, 200, 30],  // yellow
-    [40, 170, 60],   // green
-    [40, 90, 220],   // blue
-    [160, 60, 190],  // purple
+    [220, 40, 40],  // red
+    [240, 200, 30], // yellow
+    [40, 170, 60],  // green
+    [40, 90, 220],  // blue
+    [160, 60, 190], // purple
 ];
 
 /// Knobs of the simulation.
@@ -83,7 +83,8 @@ pub fn configurations(sim: &SimConfig) -> Vec<Configuration> {
         .iter()
         .enumerate()
         .map(|(i, name)| {
-            let mut rng = ChaCha8Rng::seed_from_u64(sim.seed.wrapping_mul(1_000_003).wrapping_add(i as u64));
+            let mut rng =
+                ChaCha8Rng::seed_from_u64(sim.seed.wrapping_mul(1_000_003).wrapping_add(i as u64));
             let clockwise = i < 4;
             let c = f64::from(sim.size) / 2.0;
             let phase = rng.random::<f64>() * TAU;
@@ -104,7 +105,11 @@ pub fn configurations(sim: &SimConfig) -> Vec<Configuration> {
 }
 
 /// The gripper's path: glide to the next gear in colour order, hover, repeat.
-pub fn gripper_path(config: &Configuration, sim: &SimConfig, rng: &mut ChaCha8Rng) -> Vec<(f64, f64)> {
+pub fn gripper_path(
+    config: &Configuration,
+    sim: &SimConfig,
+    rng: &mut ChaCha8Rng,
+) -> Vec<(f64, f64)> {
     let mut path = Vec::with_capacity(sim.frames);
     let mut at = 0usize;
     let noise = |rng: &mut ChaCha8Rng| (rng.random::<f64>() - 0.5) * 0.6;
@@ -121,7 +126,10 @@ pub fn gripper_path(config: &Configuration, sim: &SimConfig, rng: &mut ChaCha8Rn
             // Smoothstep: the arm accelerates away and slows down over the target.
             let t = s as f64 / steps as f64;
             let e = t * t * (3.0 - 2.0 * t);
-            path.push((r0 + e * (r1 - r0) + noise(rng), c0 + e * (c1 - c0) + noise(rng)));
+            path.push((
+                r0 + e * (r1 - r0) + noise(rng),
+                c0 + e * (c1 - c0) + noise(rng),
+            ));
         }
         at = next;
     }
@@ -135,7 +143,11 @@ fn table(sim: &SimConfig) -> RgbImage {
     let grain: Vec<f64> = (0..sim.size).map(|_| rng.random::<f64>() * 14.0).collect();
     RgbImage::from_fn(sim.size, sim.size, |x, y| {
         let g = grain[y as usize] + ((f64::from(x) * 0.21 + f64::from(y) * 0.05).sin() * 4.0);
-        Rgb([(165.0 + g) as u8, (125.0 + g * 0.8) as u8, (85.0 + g * 0.5) as u8])
+        Rgb([
+            (165.0 + g) as u8,
+            (125.0 + g * 0.8) as u8,
+            (85.0 + g * 0.5) as u8,
+        ])
     })
 }
 
@@ -143,28 +155,56 @@ fn draw_gear(img: &mut RgbImage, (row, col): (f64, f64), color: [u8; 3], radius:
     let (cx, cy) = (col.round() as i32, row.round() as i32);
     for t in 0..8 {
         let a = TAU * f64::from(t) / 8.0;
-        let tooth = ((col + radius * a.cos()).round() as i32, (row + radius * a.sin()).round() as i32);
+        let tooth = (
+            (col + radius * a.cos()).round() as i32,
+            (row + radius * a.sin()).round() as i32,
+        );
         draw_filled_circle_mut(img, tooth, (radius * 0.28).round() as i32, Rgb(color));
     }
     draw_filled_circle_mut(img, (cx, cy), (radius * 0.85).round() as i32, Rgb(color));
-    draw_filled_circle_mut(img, (cx, cy), (radius * 0.25).round() as i32, Rgb([60, 60, 60]));
+    draw_filled_circle_mut(
+        img,
+        (cx, cy),
+        (radius * 0.25).round() as i32,
+        Rgb([60, 60, 60]),
+    );
 }
 
 fn draw_gripper(img: &mut RgbImage, (row, col): (f64, f64), radius: f64) {
     let (cx, cy) = (col.round() as i32, row.round() as i32);
     // Shadow, body, then the two fingers.
-    draw_filled_circle_mut(img, (cx + 2, cy + 2), radius.round() as i32, Rgb([90, 70, 50]));
+    draw_filled_circle_mut(
+        img,
+        (cx + 2, cy + 2),
+        radius.round() as i32,
+        Rgb([90, 70, 50]),
+    );
     draw_filled_circle_mut(img, (cx, cy), radius.round() as i32, Rgb([70, 72, 78]));
-    draw_filled_circle_mut(img, (cx, cy), (radius * 0.55).round() as i32, Rgb([120, 124, 130]));
+    draw_filled_circle_mut(
+        img,
+        (cx, cy),
+        (radius * 0.55).round() as i32,
+        Rgb([120, 124, 130]),
+    );
     let f = radius as f32;
     for dx in [-0.45f32, 0.45] {
         let x = col as f32 + dx * f;
-        draw_line_segment_mut(img, (x, row as f32 - f), (x, row as f32 + f), Rgb([230, 230, 235]));
+        draw_line_segment_mut(
+            img,
+            (x, row as f32 - f),
+            (x, row as f32 + f),
+            Rgb([230, 230, 235]),
+        );
     }
 }
 
 /// The camera image at one step.
-pub fn render(background: &RgbImage, config: &Configuration, gripper: (f64, f64), size: u32) -> RgbImage {
+pub fn render(
+    background: &RgbImage,
+    config: &Configuration,
+    gripper: (f64, f64),
+    size: u32,
+) -> RgbImage {
     let mut img = background.clone();
     let gear_r = f64::from(size) * 0.055;
     for (k, &g) in config.gears.iter().enumerate() {
@@ -185,24 +225,39 @@ struct GripperPosition {
 /// Writes one configuration's recording.
 pub fn simulate(config: &Configuration, sim: &SimConfig, path: &Path) -> rdb_log::Result<()> {
     // Each configuration's motion noise is its own stream of the run's seed.
-    let stream = config.name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
+    let stream = config.name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
+    });
     let mut rng = ChaCha8Rng::seed_from_u64(sim.seed ^ stream);
     let path_px = gripper_path(config, sim, &mut rng);
     let background = table(sim);
-    let images: Vec<RgbImage> = path_px.par_iter().map(|&g| render(&background, config, g, sim.size)).collect();
+    let images: Vec<RgbImage> = path_px
+        .par_iter()
+        .map(|&g| render(&background, config, g, sim.size))
+        .collect();
     let mut file = McapFile::create(path)?;
     let camera = file.add_foxglove_channel::<RawImage>(CAMERA_TOPIC)?;
-    let position = file.add_json_channel(POSITION_TOPIC, "rdb.GripperPosition", GRIPPER_POSITION_SCHEMA)?;
+    let position = file.add_json_channel(
+        POSITION_TOPIC,
+        "rdb.GripperPosition",
+        GRIPPER_POSITION_SCHEMA,
+    )?;
     let mut info = BTreeMap::new();
     info.insert("seed".to_string(), sim.seed.to_string());
     info.insert("configuration".to_string(), config.name.clone());
-    info.insert("gears_rowcol".to_string(), serde_json::to_string(&config.gears).unwrap_or_default());
+    info.insert(
+        "gears_rowcol".to_string(),
+        serde_json::to_string(&config.gears).unwrap_or_default(),
+    );
     info.insert("fps".to_string(), sim.fps.to_string());
     file.write_metadata("simulation", info)?;
     for (i, (img, &(row, col))) in images.into_iter().zip(&path_px).enumerate() {
         let t = (i as f64 * 1e9 / sim.fps).round() as u64;
         let msg = RawImage {
-            timestamp: Some(Timestamp::new((t / 1_000_000_000) as u32, (t % 1_000_000_000) as u32)),
+            timestamp: Some(Timestamp::new(
+                (t / 1_000_000_000) as u32,
+                (t % 1_000_000_000) as u32,
+            )),
             frame_id: "overhead_camera".to_string(),
             width: sim.size,
             height: sim.size,
@@ -211,7 +266,11 @@ pub fn simulate(config: &Configuration, sim: &SimConfig, path: &Path) -> rdb_log
             data: img.into_raw().into(),
         };
         file.write_foxglove(camera, t, &msg)?;
-        let pos = GripperPosition { frame: i as i64, row, col };
+        let pos = GripperPosition {
+            frame: i as i64,
+            row,
+            col,
+        };
         file.write_json(position, t, &pos)?;
     }
     file.finish()
@@ -247,7 +306,10 @@ mod tests {
     use super::*;
 
     fn small() -> SimConfig {
-        SimConfig { frames: 120, ..SimConfig::default() }
+        SimConfig {
+            frames: 120,
+            ..SimConfig::default()
+        }
     }
 
     #[test]
@@ -255,7 +317,11 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let sim = small();
         let c = &configurations(&sim)[0];
-        let (a, b, d) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"), dir.path().join("d.mcap"));
+        let (a, b, d) = (
+            dir.path().join("a.mcap"),
+            dir.path().join("b.mcap"),
+            dir.path().join("d.mcap"),
+        );
         simulate(c, &sim, &a).unwrap();
         simulate(c, &sim, &b).unwrap();
         assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
@@ -273,9 +339,15 @@ mod tests {
             .map(|c| swept_angle(&gripper_path(c, &sim, &mut rng), sim.size))
             .collect();
         for s in &swept[..4] {
-            assert!(*s < -4.0 * TAU, "clockwise configurations sweep negative: {swept:?}");
+            assert!(
+                *s < -4.0 * TAU,
+                "clockwise configurations sweep negative: {swept:?}"
+            );
         }
-        assert!(swept[4] > 4.0 * TAU, "the test configuration sweeps positive: {swept:?}");
+        assert!(
+            swept[4] > 4.0 * TAU,
+            "the test configuration sweeps positive: {swept:?}"
+        );
     }
 
     #[test]
@@ -287,7 +359,10 @@ mod tests {
         let hidden = render(&bg, c, g, sim.size);
         let (x, y) = (g.1.round() as u32, g.0.round() as u32);
         let px = hidden.get_pixel(x + 2, y + 2).0;
-        assert_ne!(px, GEAR_COLORS[2], "the gear's colour is not visible under the gripper");
+        assert_ne!(
+            px, GEAR_COLORS[2],
+            "the gear's colour is not visible under the gripper"
+        );
         let far = render(&bg, c, (5.0, 5.0), sim.size);
         assert_eq!(far.get_pixel(x + 2, y + 2).0, GEAR_COLORS[2]);
     }

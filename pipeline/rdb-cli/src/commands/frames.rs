@@ -25,12 +25,15 @@ impl FramesCommand {
     pub(crate) fn run(self) -> anyhow::Result<()> {
         let config = rdb_frames::FramesConfig {
             clahe: self.clahe.params()?,
-            ..Default::default()
         };
         let mut logs = self.logs_to_convert.clone();
         if logs.is_empty() {
-            let entries = std::fs::read_dir(&self.logs)
-                .with_context(|| format!("listing scene logs in {} (run `rdb ingest` first)", self.logs.display()))?;
+            let entries = std::fs::read_dir(&self.logs).with_context(|| {
+                format!(
+                    "listing scene logs in {} (run `rdb ingest` first)",
+                    self.logs.display()
+                )
+            })?;
             logs = entries
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
@@ -64,7 +67,10 @@ impl FramesCommand {
                 ]
             })
             .collect();
-        print_table(&["log", "frames", "agent rows", "seconds", "written"], &rows);
+        print_table(
+            &["log", "frames", "agent rows", "seconds", "written"],
+            &rows,
+        );
         println!(
             "{} logs in {:.1} s (CLAHE clip {} on {}x{} tiles)",
             rows.len(),

@@ -56,8 +56,9 @@ impl IngestCommand {
                     annotation: self.annotation.clone(),
                     video: self.video.clone(),
                 };
-                let s = rdb_ingest::ingest_scene_dir(dir, name, &overrides, &self.protocol, &outputs)
-                    .with_context(|| format!("ingesting scene folder {}", dir.display()))?;
+                let s =
+                    rdb_ingest::ingest_scene_dir(dir, name, &overrides, &self.protocol, &outputs)
+                        .with_context(|| format!("ingesting scene folder {}", dir.display()))?;
                 print_summary(&[s]);
                 return Ok(());
             }
@@ -78,7 +79,9 @@ impl IngestCommand {
         let results: Vec<anyhow::Result<IngestSummary>> = jobs
             .par_iter()
             .map(|job| {
-                let r = job.run(&outputs).with_context(|| format!("ingesting {}", describe(job)));
+                let r = job
+                    .run(&outputs)
+                    .with_context(|| format!("ingesting {}", describe(job)));
                 progress.inc(1);
                 progress.set_message(job.name().to_string());
                 r
@@ -94,7 +97,11 @@ impl IngestCommand {
             }
         }
         print_summary(&done);
-        println!("{} logs in {:.1} s", done.len(), started.elapsed().as_secs_f64());
+        println!(
+            "{} logs in {:.1} s",
+            done.len(),
+            started.elapsed().as_secs_f64()
+        );
         if let Some(first) = failed.into_iter().next() {
             return Err(first);
         }
@@ -105,7 +112,9 @@ impl IngestCommand {
 fn describe(job: &Job) -> String {
     match job {
         Job::Scene(SceneEntry { name, dir, .. }) => format!("{name} from {}", dir.display()),
-        Job::Recording(RecordingEntry { name, path, .. }) => format!("{name} from {}", path.display()),
+        Job::Recording(RecordingEntry { name, path, .. }) => {
+            format!("{name} from {}", path.display())
+        }
     }
 }
 
@@ -124,5 +133,16 @@ fn print_summary(done: &[IngestSummary]) {
             ]
         })
         .collect();
-    print_table(&["log", "frames", "agents", "observations", "frames from", "seconds", "written"], &rows);
+    print_table(
+        &[
+            "log",
+            "frames",
+            "agents",
+            "observations",
+            "frames from",
+            "seconds",
+            "written",
+        ],
+        &rows,
+    );
 }

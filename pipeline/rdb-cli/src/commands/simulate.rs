@@ -45,14 +45,23 @@ impl SimulateCommand {
             .map(|(c, p)| {
                 vec![
                     c.name.clone(),
-                    if c.clockwise { "clockwise" } else { "anticlockwise" }.to_string(),
+                    if c.clockwise {
+                        "clockwise"
+                    } else {
+                        "anticlockwise"
+                    }
+                    .to_string(),
                     sim.frames.to_string(),
                     p.display().to_string(),
                 ]
             })
             .collect();
         print_table(&["configuration", "order", "frames", "written"], &rows);
-        println!("{} recordings in {:.1} s", paths.len(), started.elapsed().as_secs_f64());
+        println!(
+            "{} recordings in {:.1} s",
+            paths.len(),
+            started.elapsed().as_secs_f64()
+        );
         Ok(())
     }
 }

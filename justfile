@@ -1,0 +1,40 @@
+# The project's task entry point: every recipe calls the rdb CLI (or cargo).
+# All recipes share cargo's dev profile (dependencies at opt-level 3), so the
+# dependency tree compiles once for tests, recipes and benchmarks.
+
+set shell := ["bash", "-euo", "pipefail", "-c"]
+
+rdb := "cargo run --quiet --bin rdb --"
+
+# Show the recipes.
+default:
+    @just --list
+
+# Simulate the robot recordings, ingest every embedded scene and recording, build the frame tables.
+ingest: simulate
+    {{rdb}} ingest
+    {{rdb}} frames
+
+# Write the five simulated gripper recordings (recordings/robot).
+simulate:
+    {{rdb}} simulate robot
+
+# Ingest one scene folder of your own: just ingest-scene DIR NAME
+ingest-scene dir name:
+    {{rdb}} ingest --scene-dir {{dir}} --name {{name}}
+    {{rdb}} frames recordings/mcap/{{name}}.mcap
+
+# Benchmark ingest and frames steps, with OpenCV's CLAHE beside ours.
+bench:
+    {{rdb}} bench ingest
+
+# Unit and end-to-end tests, then the interop tests on the default logs and tables.
+test:
+    cargo test --workspace
+    just ingest
+    python3 -m pytest -q tests/interop
+
+# Formatting and lints, as CI would want them.
+lint:
+    cargo fmt --all -- --check
+    cargo clippy --all-targets -- -D warnings

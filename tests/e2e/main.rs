@@ -1,0 +1,376 @@
+//! End-to-end tests: the `rdb` binary on small real data, as a user runs it.
+
+// Test helpers panic on purpose: a failed fixture is a failed test.
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use rdb_core::FramesSource;
+use rdb_log::SceneLog;
+
+fn project() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn rdb(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rdb"))
+        .args(args)
+        .output()
+        .expect("rdb should run")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = rdb(args);
+    assert!(
+        out.status.success(),
+        "rdb {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Runs a command that must fail; returns its error line.
+fn fails(args: &[&str]) -> String {
+    let out = rdb(args);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "rdb {args:?} should fail with exit 2"
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr).trim().to_string();
+    assert_eq!(stderr.lines().count(), 1, "one clear line: {stderr}");
+    stderr
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// A copy of a real scene folder with its annotation cut to the first `n` columns/rows.
+fn small_scene(dir: &Path, scene: &str, n: usize) -> PathBuf {
+    let src = project().join("recordings/eth_ucy").join(scene);
+    let dst = dir.join(scene);
+    std::fs::create_dir_all(&dst).unwrap();
+    for f in ["H.txt", "reference.png", "scene.toml"] {
+        if src.join(f).exists() {
+            std::fs::copy(src.join(f), dst.join(f)).unwrap();
+        }
+    }
+    let text = std::fs::read_to_string(src.join("pixel_pos.csv")).unwrap();
+    let cut: Vec<String> = text
+        .lines()
+        .map(|l| l.split(',').take(n).collect::<Vec<_>>().join(","))
+        .collect();
+    std::fs::write(dst.join("pixel_pos.csv"), cut.join("\n") + "\n").unwrap();
+    dst
+}
+
+fn no_partial_files(dir: &Path) {
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries {
+            let name = e.unwrap().file_name().into_string().unwrap();
+            assert!(
+                !name.starts_with(".rdb-partial"),
+                "partial file left behind: {name}"
+            );
+        }
+    }
+}
+
+#[test]
+fn scene_folder_to_log_to_tables() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = small_scene(tmp.path(), "zara01", 300);
+    let (logs, pics, tables) = (
+        tmp.path().join("mcap"),
+        tmp.path().join("pics"),
+        tmp.path().join("tables"),
+    );
+    let out = ok(&[
+        "ingest",
+        "--scene-dir",
+        s(&scene),
+        "--name",
+        "tiny",
+        "--logs",
+        s(&logs),
+        "--pictures",
+        s(&pics),
+    ]);
+    assert!(out.contains("tiny"), "{out}");
+    let log = SceneLog::open(&logs.join("tiny.mcap")).unwrap();
+    let meta = log.meta();
+    assert_eq!(
+        (meta.width, meta.height, meta.frames_source),
+        (720, 576, FramesSource::Rendered)
+    );
+    assert!(meta.homography.is_some());
+    let states = log.agent_states().unwrap();
+    assert_eq!(states.iter().map(|s| s.agents.len()).sum::<usize>(), 300);
+    assert_eq!(log.camera_frames().unwrap().len(), states.len());
+    assert!(log.reference_png().unwrap().is_some());
+    assert!(pics.join("tiny.png").exists());
+
+    ok(&["frames", "--logs", s(&logs), "--out", s(&tables)]);
+    let frames = rdb_core::tables::read_frames(&tables.join("tiny.frames.arrow")).unwrap();
+    let agents = rdb_core::tables::read_agents(&tables.join("tiny.agents.arrow")).unwrap();
+    assert_eq!(frames.len(), states.len());
+    assert_eq!(agents.len(), 300);
+    let first = &agents[0].state;
+    assert!((first.x_m.unwrap() - 15.1535 * first.col_norm).abs() < 1e-3);
+    no_partial_files(&logs);
+    no_partial_files(&tables);
+}
+
+#[test]
+fn bad_annotation_fails_with_the_line_and_keeps_the_good_log() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = small_scene(tmp.path(), "hotel", 50);
+    let (logs, pics) = (tmp.path().join("mcap"), tmp.path().join("pics"));
+    let args = [
+        "ingest",
+        "--scene-dir",
+        s(&scene),
+        "--name",
+        "h",
+        "--logs",
+        s(&logs),
+        "--pictures",
+        s(&pics),
+    ];
+    ok(&args);
+    let good = std::fs::read(logs.join("h.mcap")).unwrap();
+    let csv = scene.join("pixel_pos.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    lines[2] = lines[2].replacen(',', ",x0.5q,", 1);
+    std::fs::write(&csv, lines.join("\n")).unwrap();
+    let err = fails(&args);
+    assert!(err.contains("pixel_pos.csv:3:"), "{err}");
+    assert_eq!(
+        std::fs::read(logs.join("h.mcap")).unwrap(),
+        good,
+        "the good log is untouched"
+    );
+    no_partial_files(&logs);
+    // A truncated file: one row missing.
+    std::fs::write(&csv, text.lines().take(3).collect::<Vec<_>>().join("\n")).unwrap();
+    let err = fails(&args);
+    assert!(err.contains("pixel_pos.csv:3: expected 4 rows"), "{err}");
+}
+
+#[test]
+fn unwritable_output_folder_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = small_scene(tmp.path(), "eth", 30);
+    let blocker = tmp.path().join("not-a-folder");
+    std::fs::write(&blocker, "").unwrap();
+    let err = fails(&[
+        "ingest",
+        "--scene-dir",
+        s(&scene),
+        "--name",
+        "e",
+        "--logs",
+        s(&blocker),
+        "--pictures",
+        s(&tmp.path().join("p")),
+    ]);
+    assert!(err.contains("not-a-folder"), "{err}");
+}
+
+fn ffmpeg_available() -> bool {
+    Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+#[test]
+fn real_video_frames_are_decoded_and_a_missing_frame_is_an_error() {
+    assert!(
+        ffmpeg_available(),
+        "ffmpeg is required (the README's setup installs it)"
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("cam");
+    std::fs::create_dir_all(&scene).unwrap();
+    // 60 frames of a moving test pattern at the scene's size, frame number burnt in by ffmpeg's testsrc.
+    let video = scene.join("clip.mp4");
+    let st = Command::new("ffmpeg")
+        .args([
+            "-v",
+            "error",
+            "-y",
+            "-f",
+            "lavfi",
+            "-i",
+            "testsrc2=size=320x240:rate=25:duration=2.4",
+            "-pix_fmt",
+            "yuv420p",
+            "-c:v",
+            "libx264",
+            "-crf",
+            "10",
+        ])
+        .arg(&video)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    std::fs::write(
+        scene.join("pixel_pos.csv"),
+        "0,10,20,50\n1,1,1,1\n0.5,0.5,0.5,0.5\n0.2,0.3,0.4,0.6\n",
+    )
+    .unwrap();
+    let (logs, pics) = (tmp.path().join("mcap"), tmp.path().join("pics"));
+    let args = [
+        "ingest",
+        "--scene-dir",
+        s(&scene),
+        "--name",
+        "v",
+        "--logs",
+        s(&logs),
+        "--pictures",
+        s(&pics),
+    ];
+    ok(&args);
+    let log = SceneLog::open(&logs.join("v.mcap")).unwrap();
+    assert_eq!(log.meta().frames_source, FramesSource::Video);
+    let frames = log.camera_frames().unwrap();
+    assert_eq!(frames.len(), 4);
+    // The decoded frames are the annotated ones: compare with ffmpeg's own extraction of frame 20.
+    let expected = tmp.path().join("f20.png");
+    let st = Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-i"])
+        .arg(&video)
+        .args([
+            "-vf",
+            "select=eq(n\\,20)",
+            "-fps_mode",
+            "passthrough",
+            "-frames:v",
+            "1",
+        ])
+        .arg(&expected)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let want = image::open(&expected).unwrap().into_rgb8();
+    let got = &frames[2].image;
+    let mad: f64 = want
+        .as_raw()
+        .iter()
+        .zip(got.as_raw())
+        .map(|(a, b)| (f64::from(*a) - f64::from(*b)).abs())
+        .sum::<f64>()
+        / want.len() as f64;
+    assert!(
+        mad < 3.0,
+        "frame 20 matches ffmpeg's (JPEG storage only): {mad}"
+    );
+    let other = &frames[3].image;
+    let diff: f64 = want
+        .as_raw()
+        .iter()
+        .zip(other.as_raw())
+        .map(|(a, b)| (f64::from(*a) - f64::from(*b)).abs())
+        .sum::<f64>()
+        / want.len() as f64;
+    assert!(
+        diff > mad * 2.0,
+        "frame 50 is another frame: {diff} vs {mad}"
+    );
+
+    // An annotated frame past the end of the video.
+    std::fs::write(
+        scene.join("pixel_pos.csv"),
+        "0,100\n1,1\n0.5,0.5\n0.2,0.3\n",
+    )
+    .unwrap();
+    let good = std::fs::read(logs.join("v.mcap")).unwrap();
+    let err = fails(&args);
+    assert!(
+        err.contains("clip.mp4") && err.contains("annotated frame 100 is missing"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(logs.join("v.mcap")).unwrap(), good);
+
+    // A file ffmpeg cannot open.
+    std::fs::write(&video, b"not a video").unwrap();
+    let err = fails(&args);
+    assert!(
+        err.contains("clip.mp4") && err.contains("ffmpeg cannot open it"),
+        "{err}"
+    );
+}
+
+#[test]
+fn robot_recording_to_log_and_bad_recordings() {
+    let tmp = tempfile::tempdir().unwrap();
+    let robot = tmp.path().join("robot");
+    let out = ok(&["simulate", "robot", "--out", s(&robot), "--frames", "80"]);
+    assert!(out.contains("anticlockwise"), "{out}");
+    let (logs, pics) = (tmp.path().join("mcap"), tmp.path().join("pics"));
+    let rec = robot.join("acw.mcap");
+    ok(&[
+        "ingest",
+        "--recording",
+        s(&rec),
+        "--name",
+        "r",
+        "--protocol",
+        "robot",
+        "--logs",
+        s(&logs),
+        "--pictures",
+        s(&pics),
+    ]);
+    let log = SceneLog::open(&logs.join("r.mcap")).unwrap();
+    assert_eq!(log.meta().frames_source, FramesSource::Recording);
+    let states = log.agent_states().unwrap();
+    assert_eq!(states.len(), 80);
+    assert!(
+        states
+            .iter()
+            .all(|s| s.agents.len() == 1 && s.agents[0].x_m.is_none())
+    );
+    assert!((log.meta().fps - 10.0).abs() < 1e-6);
+
+    let err = fails(&[
+        "ingest",
+        "--recording",
+        s(&rec),
+        "--name",
+        "r2",
+        "--camera-topic",
+        "/nope",
+        "--logs",
+        s(&logs),
+        "--pictures",
+        s(&pics),
+    ]);
+    assert!(
+        err.contains("acw.mcap") && err.contains("no channel \"/nope\""),
+        "{err}"
+    );
+
+    let bytes = std::fs::read(&rec).unwrap();
+    let cut = tmp.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let err = fails(&[
+        "ingest",
+        "--recording",
+        s(&cut),
+        "--name",
+        "r3",
+        "--logs",
+        s(&logs),
+        "--pictures",
+        s(&pics),
+    ]);
+    assert!(err.contains("cut.mcap is truncated"), "{err}");
+    assert!(!logs.join("r2.mcap").exists() && !logs.join("r3.mcap").exists());
+    no_partial_files(&logs);
+}
