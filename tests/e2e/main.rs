@@ -43,6 +43,14 @@ fn fails(args: &[&str]) -> String {
     stderr
 }
 
+fn ok_owned(args: &[String]) -> String {
+    ok(&args.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
+fn fails_owned(args: &[String]) -> String {
+    fails(&args.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -121,6 +129,60 @@ fn scene_folder_to_log_to_tables() {
     assert!((first.x_m.unwrap() - 15.1535 * first.col_norm).abs() < 1e-3);
     no_partial_files(&logs);
     no_partial_files(&tables);
+}
+
+#[test]
+fn folder_without_scene_toml_reads_obsmat_with_eth_conventions_deterministically() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = project().join("recordings/eth_ucy/eth");
+    let scene = tmp.path().join("biwi");
+    std::fs::create_dir_all(&scene).unwrap();
+    for f in ["H.txt", "reference.png"] {
+        std::fs::copy(src.join(f), scene.join(f)).unwrap();
+    }
+    let obsmat = std::fs::read_to_string(src.join("obsmat.txt")).unwrap();
+    std::fs::write(
+        scene.join("obsmat.txt"),
+        obsmat.lines().take(120).collect::<Vec<_>>().join("\n"),
+    )
+    .unwrap();
+    let run = |logs: &Path| {
+        ok(&[
+            "ingest",
+            "--scene-dir",
+            s(&scene),
+            "--name",
+            "b",
+            "--logs",
+            s(logs),
+            "--pictures",
+            s(&tmp.path().join("p")),
+        ])
+    };
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    run(&a);
+    run(&b);
+    let bytes = std::fs::read(a.join("b.mcap")).unwrap();
+    assert_eq!(
+        bytes,
+        std::fs::read(b.join("b.mcap")).unwrap(),
+        "same input, same log bytes"
+    );
+    let log = SceneLog::open(&a.join("b.mcap")).unwrap();
+    let meta = log.meta();
+    assert!(meta.annotation_file.ends_with("obsmat.txt"));
+    assert_eq!(
+        (meta.fps, meta.homography.as_ref().unwrap().convention),
+        (25.0, rdb_core::PixelConvention::RowCol)
+    );
+    // The first obsmat point lands on the pixel pixel_pos.csv gives for it (frame 780, agent 1).
+    let first = &log.agent_states().unwrap()[0];
+    assert_eq!((first.frame, first.timestamp_ns), (780, 31_200_000_000));
+    let a1 = &first.agents[0];
+    assert!(
+        (a1.row - 327.0).abs() < 0.5 && (a1.col - 276.0).abs() < 0.5,
+        "{a1:?}"
+    );
 }
 
 #[test]
@@ -314,19 +376,24 @@ fn robot_recording_to_log_and_bad_recordings() {
     assert!(out.contains("anticlockwise"), "{out}");
     let (logs, pics) = (tmp.path().join("mcap"), tmp.path().join("pics"));
     let rec = robot.join("acw.mcap");
-    ok(&[
-        "ingest",
-        "--recording",
-        s(&rec),
-        "--name",
-        "r",
-        "--protocol",
-        "robot",
-        "--logs",
-        s(&logs),
-        "--pictures",
-        s(&pics),
-    ]);
+    let base = ["--logs", s(&logs), "--pictures", s(&pics)];
+    let ingest = |extra: &[&str]| -> Vec<String> {
+        let all = [&["ingest", "--recording"][..], extra, &base].concat();
+        all.into_iter().map(String::from).collect()
+    };
+    // Without topics given anywhere, the error lists the file's topics.
+    let err = fails_owned(&ingest(&[s(&rec), "--name", "r"]));
+    assert!(
+        err.contains("no camera topic") && err.contains("/overhead_camera/image"),
+        "{err}"
+    );
+    // Topics from a scene.toml beside the recording.
+    std::fs::write(
+        robot.join("scene.toml"),
+        "camera_topic = \"/overhead_camera/image\"\nposition_topic = \"/gripper/position\"\n",
+    )
+    .unwrap();
+    ok_owned(&ingest(&[s(&rec), "--name", "r", "--protocol", "robot"]));
     let log = SceneLog::open(&logs.join("r.mcap")).unwrap();
     assert_eq!(log.meta().frames_source, FramesSource::Recording);
     let states = log.agent_states().unwrap();
@@ -338,19 +405,13 @@ fn robot_recording_to_log_and_bad_recordings() {
     );
     assert!((log.meta().fps - 10.0).abs() < 1e-6);
 
-    let err = fails(&[
-        "ingest",
-        "--recording",
+    let err = fails_owned(&ingest(&[
         s(&rec),
         "--name",
         "r2",
         "--camera-topic",
         "/nope",
-        "--logs",
-        s(&logs),
-        "--pictures",
-        s(&pics),
-    ]);
+    ]));
     assert!(
         err.contains("acw.mcap") && err.contains("no channel \"/nope\""),
         "{err}"
@@ -359,17 +420,7 @@ fn robot_recording_to_log_and_bad_recordings() {
     let bytes = std::fs::read(&rec).unwrap();
     let cut = tmp.path().join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
-    let err = fails(&[
-        "ingest",
-        "--recording",
-        s(&cut),
-        "--name",
-        "r3",
-        "--logs",
-        s(&logs),
-        "--pictures",
-        s(&pics),
-    ]);
+    let err = fails_owned(&ingest(&[s(&cut), "--name", "r3"]));
     assert!(err.contains("cut.mcap is truncated"), "{err}");
     assert!(!logs.join("r2.mcap").exists() && !logs.join("r3.mcap").exists());
     no_partial_files(&logs);

@@ -18,6 +18,43 @@ pub struct RecordingTopics {
     pub position: String,
 }
 
+impl RecordingTopics {
+    /// The topics of a recording: the given ones, else `camera_topic` and
+    /// `position_topic` of a `scene.toml` beside the recording.
+    pub fn resolve(
+        recording: &Path,
+        camera: Option<String>,
+        position: Option<String>,
+    ) -> Result<Self> {
+        let dir = recording
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let config = crate::SceneConfig::load(dir)?;
+        let missing = |what: &str, key: &str| -> Result<String> {
+            // A truncated file says so, rather than "no topic".
+            let topics = McapRecording::open(recording)?.topics().join(", ");
+            Err(Error::Recording {
+                path: recording.to_path_buf(),
+                message: format!(
+                    "no {what} topic: pass --{what}-topic or set {key} in {} (topics in the file: {topics})",
+                    dir.join("scene.toml").display()
+                ),
+            })
+        };
+        Ok(Self {
+            camera: match camera.or(config.camera_topic) {
+                Some(t) => t,
+                None => missing("camera", "camera_topic")?,
+            },
+            position: match position.or(config.position_topic) {
+                Some(t) => t,
+                None => missing("position", "position_topic")?,
+            },
+        })
+    }
+}
+
 #[derive(Deserialize)]
 struct PixelPosition {
     row: f64,

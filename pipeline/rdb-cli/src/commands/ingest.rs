@@ -27,12 +27,12 @@ pub(crate) struct IngestCommand {
     /// A real video of the scene: its annotated frames are decoded with ffmpeg.
     #[arg(long, requires = "scene_dir")]
     video: Option<PathBuf>,
-    /// Camera topic of --recording.
-    #[arg(long, default_value = rdb_sim::CAMERA_TOPIC)]
-    camera_topic: String,
-    /// Position topic of --recording.
-    #[arg(long, default_value = rdb_sim::POSITION_TOPIC)]
-    position_topic: String,
+    /// Camera topic of --recording (default: camera_topic of a scene.toml beside it).
+    #[arg(long, requires = "recording")]
+    camera_topic: Option<String>,
+    /// Position topic of --recording (default: position_topic of a scene.toml beside it).
+    #[arg(long, requires = "recording")]
+    position_topic: Option<String>,
     /// Evaluation protocol the log serves (paper, benchmark, robot).
     #[arg(long, default_value = "paper")]
     protocol: String,
@@ -62,13 +62,20 @@ impl IngestCommand {
                 print_summary(&[s]);
                 return Ok(());
             }
-            (None, Some(path), Some(name)) => vec![Job::Recording(RecordingEntry {
-                name: name.clone(),
-                path: path.clone(),
-                camera_topic: self.camera_topic.clone(),
-                position_topic: self.position_topic.clone(),
-                protocol: self.protocol.clone(),
-            })],
+            (None, Some(path), Some(name)) => {
+                let topics = rdb_ingest::RecordingTopics::resolve(
+                    path,
+                    self.camera_topic.clone(),
+                    self.position_topic.clone(),
+                )?;
+                vec![Job::Recording(RecordingEntry {
+                    name: name.clone(),
+                    path: path.clone(),
+                    camera_topic: topics.camera,
+                    position_topic: topics.position,
+                    protocol: self.protocol.clone(),
+                })]
+            }
             _ => Manifest::load(&self.manifest)
                 .with_context(|| format!("reading manifest {}", self.manifest.display()))?
                 .jobs(),
