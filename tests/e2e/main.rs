@@ -242,6 +242,16 @@ fn unwritable_output_folder_is_named() {
     assert!(err.contains("not-a-folder"), "{err}");
 }
 
+fn mean_abs_diff(a: &image::RgbImage, b: &image::RgbImage) -> f64 {
+    let sum: f64 = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .map(|(x, y)| (f64::from(*x) - f64::from(*y)).abs())
+        .sum();
+    sum / a.len() as f64
+}
+
 fn ffmpeg_available() -> bool {
     Command::new("ffmpeg")
         .arg("-version")
@@ -321,25 +331,13 @@ fn real_video_frames_are_decoded_and_a_missing_frame_is_an_error() {
     assert!(st.success());
     let want = image::open(&expected).unwrap().into_rgb8();
     let got = &frames[2].image;
-    let mad: f64 = want
-        .as_raw()
-        .iter()
-        .zip(got.as_raw())
-        .map(|(a, b)| (f64::from(*a) - f64::from(*b)).abs())
-        .sum::<f64>()
-        / want.len() as f64;
+    let mad = mean_abs_diff(&want, got);
     assert!(
         mad < 3.0,
         "frame 20 matches ffmpeg's (JPEG storage only): {mad}"
     );
     let other = &frames[3].image;
-    let diff: f64 = want
-        .as_raw()
-        .iter()
-        .zip(other.as_raw())
-        .map(|(a, b)| (f64::from(*a) - f64::from(*b)).abs())
-        .sum::<f64>()
-        / want.len() as f64;
+    let diff = mean_abs_diff(&want, other);
     assert!(
         diff > mad * 2.0,
         "frame 50 is another frame: {diff} vs {mad}"

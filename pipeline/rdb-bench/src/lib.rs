@@ -10,6 +10,9 @@ use rayon::prelude::*;
 use rdb_core::tables::FrameRow;
 use rdb_frames::ClaheParams;
 
+/// Passes over the frames for each CLAHE timing (ours and OpenCV's).
+const CLAHE_REPEATS: usize = 7;
+
 /// A failure of a benchmark.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -114,6 +117,24 @@ pub fn bench_ingest(config: &IngestBenchConfig) -> Result<BenchReport, Error> {
             .collect::<Vec<RgbImage>>()
     });
     row("render", s, format!("{w}x{h}, {threads}"));
+    let dir = tempfile::tempdir().map_err(|e| Error::Other(e.to_string()))?;
+    match encode_video(&dir.path().join("bench.mp4"), &rendered) {
+        Ok(video) => {
+            let wanted: std::collections::BTreeSet<i64> = (0..n as i64).collect();
+            let (decoded, s) = timed(|| rdb_ingest::video::decode_frames(&video, &wanted));
+            decoded?;
+            row(
+                "video decode (ffmpeg)",
+                s,
+                "H.264 of the rendered frames, every frame".to_string(),
+            );
+        }
+        Err(e) => row(
+            "video decode (ffmpeg)",
+            f64::NAN,
+            format!("unavailable: {e}"),
+        ),
+    }
     let (jpegs, s) = timed(|| {
         rendered
             .par_iter()
@@ -142,15 +163,22 @@ pub fn bench_ingest(config: &IngestBenchConfig) -> Result<BenchReport, Error> {
     });
     let small = small.map_err(Error::Other)?;
     row("resize 64x64", s, format!("triangle, {threads}"));
-    // One thread, like the OpenCV run below, so the two compare per core.
-    let (ours, s) = timed(|| {
-        small
-            .iter()
-            .map(|i| rdb_frames::clahe_rgb(i.as_raw(), 64, 64, config.clahe))
-            .collect::<Vec<_>>()
-    });
+    // One thread, like the OpenCV run below, so the two compare per core;
+    // the best of CLAHE_REPEATS passes, since one pass takes tens of milliseconds.
+    let mut ours = Vec::new();
+    let mut s = f64::INFINITY;
+    for _ in 0..CLAHE_REPEATS {
+        let (out, t) = timed(|| {
+            small
+                .iter()
+                .map(|i| rdb_frames::clahe_rgb(i.as_raw(), 64, 64, config.clahe))
+                .collect::<Vec<_>>()
+        });
+        ours = out;
+        s = s.min(t);
+    }
     let clahe_note = format!(
-        "clip {}, {}x{} tiles, 1 thread",
+        "clip {}, {}x{} tiles, 1 thread, best of {CLAHE_REPEATS}",
         config.clahe.clip_limit, config.clahe.tiles.0, config.clahe.tiles.1
     );
     row("CLAHE (ours)", s, clahe_note.clone());
@@ -163,7 +191,6 @@ pub fn bench_ingest(config: &IngestBenchConfig) -> Result<BenchReport, Error> {
             image: img.clone(),
         })
         .collect();
-    let dir = tempfile::tempdir().map_err(|e| Error::Other(e.to_string()))?;
     let (written, s) = timed(|| {
         rdb_core::tables::write_frames(&dir.path().join("bench.frames.arrow"), "bench", &table_rows)
     });
@@ -173,17 +200,51 @@ pub fn bench_ingest(config: &IngestBenchConfig) -> Result<BenchReport, Error> {
     let (cv, cv_note) = opencv_clahe(config, dir.path(), &small, &ours);
     match cv {
         Some(seconds) => row("CLAHE (OpenCV)", seconds, cv_note),
-        None => rows.push(BenchRow {
-            step: "CLAHE (OpenCV)".to_string(),
-            frames: 0,
-            seconds: f64::NAN,
-            note: cv_note,
-        }),
+        None => row("CLAHE (OpenCV)", f64::NAN, cv_note),
     }
     Ok(BenchReport {
         machine: machine(),
         rows,
     })
+}
+
+/// Encodes frames as an H.264 video through ffmpeg, for the decode measurement.
+fn encode_video(path: &Path, frames: &[RgbImage]) -> std::io::Result<PathBuf> {
+    let (w, h) = frames.first().map_or((0, 0), |f| f.dimensions());
+    let mut child = Command::new("ffmpeg")
+        .args([
+            "-v",
+            "error",
+            "-y",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgb24",
+            "-s",
+            &format!("{w}x{h}"),
+            "-r",
+            "25",
+            "-i",
+            "-",
+        ])
+        .args([
+            "-c:v", "libx264", "-preset", "veryfast", "-crf", "18", "-pix_fmt", "yuv420p",
+        ])
+        .arg(path)
+        .stdin(std::process::Stdio::piped())
+        .spawn()?;
+    if let Some(mut stdin) = child.stdin.take() {
+        for f in frames {
+            stdin.write_all(f.as_raw())?;
+        }
+    }
+    let status = child.wait()?;
+    if !status.success() {
+        return Err(std::io::Error::other(format!(
+            "ffmpeg exited with {status}"
+        )));
+    }
+    Ok(path.to_path_buf())
 }
 
 fn opencv_clahe(
@@ -217,6 +278,7 @@ fn opencv_clahe(
         .arg(small.len().to_string())
         .arg(config.clahe.clip_limit.to_string())
         .arg(config.clahe.tiles.0.to_string())
+        .arg(CLAHE_REPEATS.to_string())
         .output();
     let out = match out {
         Ok(o) if o.status.success() => o,
@@ -233,35 +295,21 @@ fn opencv_clahe(
         Err(e) => return (None, format!("unavailable: {e}")),
     };
     let text = String::from_utf8_lossy(&out.stdout);
-    let value: Option<(f64, f64, String)> = (|| {
-        let seconds = text
-            .split("\"seconds\": ")
-            .nth(1)?
-            .split([',', '}'])
-            .next()?
-            .trim()
-            .parse()
-            .ok()?;
-        let mad = text
-            .split("\"mad\": ")
-            .nth(1)?
-            .split([',', '}'])
-            .next()?
-            .trim()
-            .parse()
-            .ok()?;
-        let version = text
-            .split("\"opencv\": \"")
-            .nth(1)?
-            .split('"')
-            .next()?
-            .to_string();
-        Some((seconds, mad, version))
-    })();
+    let value: Option<(f64, f64, String)> = serde_json::from_str::<serde_json::Value>(&text)
+        .ok()
+        .and_then(|v| {
+            Some((
+                v["seconds"].as_f64()?,
+                v["mad"].as_f64()?,
+                v["opencv"].as_str()?.to_string(),
+            ))
+        });
     match value {
         Some((seconds, mad, version)) => (
             Some(seconds),
-            format!("cv2 {version}, 1 thread, mean |ours - OpenCV| = {mad:.4} grey levels"),
+            format!(
+                "cv2 {version}, 1 thread, best of {CLAHE_REPEATS}, mean |ours - OpenCV| = {mad:.4} grey levels"
+            ),
         ),
         None => (None, format!("unreadable output: {}", text.trim())),
     }

@@ -44,10 +44,31 @@ fn reflect_101(i: isize, n: usize) -> usize {
 
 /// Equalises one 8-bit plane (`width * height`, row-major) into `out`.
 pub fn clahe_plane(src: &[u8], width: usize, height: usize, params: ClaheParams, out: &mut [u8]) {
-    let (tx, ty) = params.tiles;
-    assert!(tx > 0 && ty > 0, "the tile grid should be at least 1x1");
     assert_eq!(src.len(), width * height);
     assert_eq!(out.len(), width * height);
+    clahe_interleaved(src, width, height, 1, params, out);
+}
+
+/// Equalises each channel of an interleaved RGB image independently.
+pub fn clahe_rgb(rgb: &[u8], width: usize, height: usize, params: ClaheParams) -> Vec<u8> {
+    assert_eq!(rgb.len(), width * height * 3);
+    let mut out = vec![0u8; rgb.len()];
+    clahe_interleaved(rgb, width, height, 3, params, &mut out);
+    out
+}
+
+/// CLAHE on every channel of interleaved pixels, without copying planes out:
+/// LUTs for all channels first, then one interpolation pass.
+fn clahe_interleaved(
+    src: &[u8],
+    width: usize,
+    height: usize,
+    channels: usize,
+    params: ClaheParams,
+    out: &mut [u8],
+) {
+    let (tx, ty) = params.tiles;
+    assert!(tx > 0 && ty > 0, "the tile grid should be at least 1x1");
     // OpenCV extends both sides as soon as either is off the grid, by a whole
     // tile where that side was already on it; matching that keeps us equal.
     let (ext_w, ext_h) = if width.is_multiple_of(tx) && height.is_multiple_of(ty) {
@@ -63,64 +84,62 @@ pub fn clahe_plane(src: &[u8], width: usize, height: usize, params: ClaheParams,
         0
     };
     let lut_scale = (BINS - 1) as f32 / tile_area as f32;
+    let row_len = width * channels;
 
-    let mut luts = vec![0u8; tx * ty * BINS];
-    let mut hist = [0usize; BINS];
+    // luts[((tile_row * tx + tile_col) * channels + c) * BINS + value]
+    let mut luts = vec![0u8; tx * ty * channels * BINS];
+    let mut hist = vec![0usize; channels * BINS];
     for tj in 0..ty {
         for ti in 0..tx {
             hist.fill(0);
+            let (x0, x1) = (ti * tile_w, (ti + 1) * tile_w);
             for y in tj * tile_h..(tj + 1) * tile_h {
                 let sy = if y < height {
                     y
                 } else {
                     reflect_101(y as isize, height)
                 };
-                let row = &src[sy * width..(sy + 1) * width];
-                for x in ti * tile_w..(ti + 1) * tile_w {
-                    let sx = if x < width {
-                        x
-                    } else {
-                        reflect_101(x as isize, width)
-                    };
-                    hist[row[sx] as usize] += 1;
-                }
-            }
-            if clip > 0 {
-                let mut clipped = 0;
-                for h in hist.iter_mut() {
-                    if *h > clip {
-                        clipped += *h - clip;
-                        *h = clip;
+                let row = &src[sy * row_len..(sy + 1) * row_len];
+                if x1 <= width {
+                    for px in row[x0 * channels..x1 * channels].chunks_exact(channels) {
+                        for (c, &v) in px.iter().enumerate() {
+                            hist[c * BINS + v as usize] += 1;
+                        }
                     }
-                }
-                let batch = clipped / BINS;
-                let mut residual = clipped - batch * BINS;
-                for h in hist.iter_mut() {
-                    *h += batch;
-                }
-                if let Some(step) = BINS.checked_div(residual) {
-                    let step = step.max(1);
-                    let mut i = 0;
-                    while i < BINS && residual > 0 {
-                        hist[i] += 1;
-                        i += step;
-                        residual -= 1;
+                } else {
+                    for x in x0..x1 {
+                        let sx = if x < width {
+                            x
+                        } else {
+                            reflect_101(x as isize, width)
+                        };
+                        for c in 0..channels {
+                            hist[c * BINS + row[sx * channels + c] as usize] += 1;
+                        }
                     }
                 }
             }
-            let lut = &mut luts[(tj * tx + ti) * BINS..][..BINS];
-            let mut sum = 0usize;
-            for (l, h) in lut.iter_mut().zip(hist.iter()) {
-                sum += h;
-                *l = saturate(sum as f32 * lut_scale);
+            for c in 0..channels {
+                let h = &mut hist[c * BINS..(c + 1) * BINS];
+                if clip > 0 {
+                    clip_histogram(h, clip);
+                }
+                let lut = &mut luts[((tj * tx + ti) * channels + c) * BINS..][..BINS];
+                let mut sum = 0usize;
+                for (l, &n) in lut.iter_mut().zip(h.iter()) {
+                    sum += n;
+                    *l = saturate(sum as f32 * lut_scale);
+                }
             }
         }
     }
 
-    // Interpolation weights per column, as OpenCV precomputes them.
+    // Interpolation weights per column, as OpenCV precomputes them: the
+    // offsets of the left and right tile LUTs and the right tile's weight.
     let inv_tw = 1.0f32 / tile_w as f32;
     let inv_th = 1.0f32 / tile_h as f32;
-    let cols: Vec<(usize, usize, f32)> = (0..width)
+    let tile_lut = channels * BINS;
+    let cols: Vec<(usize, usize, f32, f32)> = (0..width)
         .map(|x| {
             let txf = x as f32 * inv_tw - 0.5;
             let t1 = txf.floor();
@@ -128,10 +147,15 @@ pub fn clahe_plane(src: &[u8], width: usize, height: usize, params: ClaheParams,
             let t1 = t1 as isize;
             let c1 = t1.max(0) as usize;
             let c2 = ((t1 + 1) as usize).min(tx - 1);
-            (c1, c2, xa)
+            (c1 * tile_lut, c2 * tile_lut, xa, 1.0 - xa)
         })
         .collect();
-    for y in 0..height {
+    let plane = tx * tile_lut;
+    for (y, (src_row, out_row)) in src
+        .chunks_exact(row_len)
+        .zip(out.chunks_exact_mut(row_len))
+        .enumerate()
+    {
         let tyf = y as f32 * inv_th - 0.5;
         let t1 = tyf.floor();
         let ya = tyf - t1;
@@ -139,42 +163,59 @@ pub fn clahe_plane(src: &[u8], width: usize, height: usize, params: ClaheParams,
         let t1 = t1 as isize;
         let r1 = t1.max(0) as usize;
         let r2 = ((t1 + 1) as usize).min(ty - 1);
-        let plane1 = &luts[r1 * tx * BINS..];
-        let plane2 = &luts[r2 * tx * BINS..];
-        for x in 0..width {
-            let v = src[y * width + x] as usize;
-            let (c1, c2, xa) = cols[x];
-            let xa1 = 1.0 - xa;
-            let top =
-                f32::from(plane1[c1 * BINS + v]) * xa1 + f32::from(plane1[c2 * BINS + v]) * xa;
-            let bottom =
-                f32::from(plane2[c1 * BINS + v]) * xa1 + f32::from(plane2[c2 * BINS + v]) * xa;
-            out[y * width + x] = saturate(top * ya1 + bottom * ya);
+        let plane1 = &luts[r1 * plane..(r1 + 1) * plane];
+        let plane2 = &luts[r2 * plane..(r2 + 1) * plane];
+        for ((px, o), &(c1, c2, xa, xa1)) in src_row
+            .chunks_exact(channels)
+            .zip(out_row.chunks_exact_mut(channels))
+            .zip(&cols)
+        {
+            for (c, (&v, o)) in px.iter().zip(o.iter_mut()).enumerate() {
+                let v = c * BINS + v as usize;
+                let top = f32::from(plane1[c1 + v]) * xa1 + f32::from(plane1[c2 + v]) * xa;
+                let bottom = f32::from(plane2[c1 + v]) * xa1 + f32::from(plane2[c2 + v]) * xa;
+                *o = saturate(top * ya1 + bottom * ya);
+            }
+        }
+    }
+}
+
+/// Clips a histogram at `clip`, spreading the excess evenly and the
+/// remainder over a stride of bins, as OpenCV does.
+fn clip_histogram(hist: &mut [usize], clip: usize) {
+    let mut clipped = 0;
+    for h in hist.iter_mut() {
+        if *h > clip {
+            clipped += *h - clip;
+            *h = clip;
+        }
+    }
+    let batch = clipped / BINS;
+    let mut residual = clipped - batch * BINS;
+    for h in hist.iter_mut() {
+        *h += batch;
+    }
+    if let Some(step) = BINS.checked_div(residual) {
+        let step = step.max(1);
+        let mut i = 0;
+        while i < BINS && residual > 0 {
+            hist[i] += 1;
+            i += step;
+            residual -= 1;
         }
     }
 }
 
 /// OpenCV's `saturate_cast<uchar>(float)`: round half to even, then clamp.
+///
+/// Adding and subtracting 2^23 rounds an f32 in [0, 2^23) to the nearest
+/// integer, ties to even, in two instructions; `round_ties_even` is a libm
+/// call on x86-64 without SSE4.1 and made this the slowest part of CLAHE.
+#[inline]
 fn saturate(v: f32) -> u8 {
-    v.round_ties_even().clamp(0.0, 255.0) as u8
-}
-
-/// Equalises each channel of an interleaved RGB image independently.
-pub fn clahe_rgb(rgb: &[u8], width: usize, height: usize, params: ClaheParams) -> Vec<u8> {
-    let n = width * height;
-    let mut plane = vec![0u8; n];
-    let mut done = vec![0u8; n];
-    let mut out = vec![0u8; n * 3];
-    for c in 0..3 {
-        for (p, px) in plane.iter_mut().zip(rgb.chunks_exact(3)) {
-            *p = px[c];
-        }
-        clahe_plane(&plane, width, height, params, &mut done);
-        for (px, d) in out.chunks_exact_mut(3).zip(&done) {
-            px[c] = *d;
-        }
-    }
-    out
+    const MAGIC: f32 = 8_388_608.0;
+    let v = v.clamp(0.0, 255.0);
+    ((v + MAGIC) - MAGIC) as u8
 }
 
 #[cfg(test)]
@@ -226,6 +267,25 @@ mod tests {
             &mut out,
         );
         assert_ne!(src, out);
+    }
+
+    #[test]
+    fn saturate_rounds_half_to_even_like_opencv() {
+        for (v, want) in [
+            (0.5, 0),
+            (1.5, 2),
+            (2.5, 2),
+            (254.5, 254),
+            (2.49, 2),
+            (-3.0, 0),
+            (300.0, 255),
+        ] {
+            assert_eq!(saturate(v), want, "{v}");
+        }
+        for i in 0..=2550 {
+            let v = i as f32 / 10.0;
+            assert_eq!(saturate(v), v.round_ties_even() as u8, "{v}");
+        }
     }
 
     #[test]

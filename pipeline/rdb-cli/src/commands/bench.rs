@@ -43,8 +43,16 @@ impl BenchCommand {
                 vec![
                     r.step.clone(),
                     r.frames.to_string(),
-                    format!("{:.3}", r.seconds),
-                    format!("{:.0}", r.frames as f64 / r.seconds),
+                    if r.seconds.is_nan() {
+                        "-".to_string()
+                    } else {
+                        format!("{:.3}", r.seconds)
+                    },
+                    if r.seconds.is_nan() {
+                        "-".to_string()
+                    } else {
+                        format!("{:.0}", r.frames as f64 / r.seconds)
+                    },
                     r.note.clone(),
                 ]
             })
