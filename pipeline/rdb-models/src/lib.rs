@@ -1,0 +1,23 @@
+//! The three modules of RDB, in Burn, with their losses.
+//!
+//! - [`InfoVae`] (R): 64x64 RGB frames to a latent `l_t`, trained with
+//!   reconstruction error plus MMD to a standard normal prior.
+//! - [`MdnRnn`] (D): an LSTM over `[l_t, embed(agents_t)]` whose head is a
+//!   factorised mixture of Gaussians over `l_{t+1}`; its hidden state `h_t`
+//!   summarises the scene's dynamics.
+//! - [`AgentLstm`] (B): one LSTM shared by all agents, one state per agent,
+//!   whose head is a bivariate Gaussian over the next position, conditioned
+//!   on the agent's position and optionally on `[l_t, h_t]`.
+//!
+//! No file IO and no datasets live here: the training stage owns those.
+
+mod b;
+mod backend;
+mod d;
+pub mod loss;
+mod r;
+
+pub use b::{AgentLstm, AgentLstmConfig, Bivariate};
+pub use backend::{BACKEND, cpu_device};
+pub use d::{MdnOutput, MdnRnn, MdnRnnConfig};
+pub use r::{InfoVae, InfoVaeConfig, InfoVaeOutput};
