@@ -9,6 +9,8 @@ use std::process::{Command, Output};
 use rdb_core::FramesSource;
 use rdb_log::SceneLog;
 
+mod train;
+
 fn project() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }

@@ -5,6 +5,7 @@ mod clahe;
 mod frames;
 mod ingest;
 mod simulate;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -22,6 +23,8 @@ enum Command {
     Ingest(ingest::IngestCommand),
     /// Turn scene logs into 64x64 CLAHE frame tables and agent tables (recordings/tables).
     Frames(frames::FramesCommand),
+    /// Train R, D and B on a leave-one-out fold, each stage cached (checkpoints/).
+    Train(train::TrainCommand),
     /// Write simulated recordings.
     #[command(subcommand)]
     Simulate(simulate::SimulateCommand),
@@ -38,6 +41,7 @@ impl Cli {
             Command::Ingest(c) => c.run(),
             Command::Frames(c) => c.run(),
             Command::Simulate(c) => c.run(),
+            Command::Train(c) => c.run(),
             Command::Clahe(c) => c.run(),
             Command::Bench(c) => c.run(),
         }

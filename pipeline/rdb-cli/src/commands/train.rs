@@ -1,0 +1,129 @@
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use anyhow::Context;
+use indicatif::ProgressBar;
+use rdb_train::{Outcome, Reporter, StageReport, TrainConfig, TrainPaths};
+
+use crate::progress::{bar, print_table};
+
+/// Train one fold: R, R adapted to the test scene, D, then B.
+#[derive(Debug, clap::Args)]
+pub(crate) struct TrainCommand {
+    /// The test scene of the leave-one-out fold.
+    #[arg(long, default_value = "zara01")]
+    fold: String,
+    /// A TOML file overriding the default config.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one setting: `--set r.epochs=2` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Retrain from this stage on (r, r_adapt, d, b), even if cached.
+    #[arg(long)]
+    force: Option<String>,
+    /// Folder of the frame and agent tables.
+    #[arg(long, default_value = "recordings/tables")]
+    tables: PathBuf,
+    /// Checkpoint root.
+    #[arg(long, default_value = "checkpoints")]
+    checkpoints: PathBuf,
+    /// Print the resolved config and exit.
+    #[arg(long)]
+    print_config: bool,
+}
+
+/// Draws one bar per stage, over its remaining batches.
+struct Bars {
+    current: Mutex<Option<ProgressBar>>,
+}
+
+impl Reporter for Bars {
+    fn stage_started(&self, stage: &str, epochs: usize, batches: usize, first_epoch: usize) {
+        let remaining = (epochs - first_epoch.min(epochs)) * batches;
+        let b = bar(remaining, stage);
+        if remaining == 0 {
+            b.finish_and_clear();
+        }
+        if let Ok(mut c) = self.current.lock() {
+            *c = Some(b);
+        }
+    }
+
+    fn batch_done(&self, _stage: &str, epoch: usize, loss: f64) {
+        if let Ok(c) = self.current.lock()
+            && let Some(b) = c.as_ref()
+        {
+            b.inc(1);
+            b.set_message(format!("epoch {} loss {loss:.4}", epoch + 1));
+        }
+    }
+
+    fn stage_done(&self, _report: &StageReport) {
+        if let Ok(mut c) = self.current.lock()
+            && let Some(b) = c.take()
+        {
+            b.finish_and_clear();
+        }
+    }
+}
+
+impl TrainCommand {
+    pub(crate) fn run(self) -> anyhow::Result<()> {
+        let config = TrainConfig::load(self.config.as_deref(), &self.sets)
+            .context("resolving the training config")?;
+        if self.print_config {
+            print!("{}", config.to_toml());
+            return Ok(());
+        }
+        let paths = TrainPaths {
+            tables: self.tables.clone(),
+            checkpoints: self.checkpoints.clone(),
+        };
+        let started = std::time::Instant::now();
+        let bars = Bars {
+            current: Mutex::new(None),
+        };
+        let report =
+            rdb_train::train_fold(&self.fold, &config, &paths, self.force.as_deref(), &bars)
+                .with_context(|| format!("training fold {}", self.fold))?;
+        let rows: Vec<Vec<String>> = report
+            .stages
+            .iter()
+            .map(|s| {
+                vec![
+                    s.stage.clone(),
+                    match s.outcome {
+                        Outcome::Cached => "cached".to_string(),
+                        Outcome::Resumed { from_epoch } => {
+                            format!("resumed at epoch {}", from_epoch + 1)
+                        }
+                        Outcome::Trained => "trained".to_string(),
+                    },
+                    s.epochs.to_string(),
+                    format!("{:.4}", s.final_loss),
+                    format!("{:.1}", s.seconds),
+                    s.dir.display().to_string(),
+                ]
+            })
+            .collect();
+        print_table(
+            &[
+                "stage",
+                "outcome",
+                "epochs",
+                "final loss",
+                "seconds",
+                "checkpoint",
+            ],
+            &rows,
+        );
+        println!(
+            "fold {} in {:.1} s on the {} backend",
+            report.fold,
+            started.elapsed().as_secs_f64(),
+            rdb_models::BACKEND
+        );
+        Ok(())
+    }
+}

@@ -1,0 +1,237 @@
+//! Cached, resumable stages: `checkpoints/<fold>/<stage>-<key>/`.
+//!
+//! A stage's key hashes its config, the hashes of its input tables, the
+//! keys of the upstream stages it consumes and its code version, so a
+//! checkpoint with that key is reused and a changed input retrains exactly
+//! the stages downstream of it. Every epoch is written to its own folder,
+//! renamed into place, and only then recorded in `state.json`: a run killed
+//! at any point resumes from the last recorded epoch.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::optim::ModuleOptimizer;
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Reporter, Result};
+
+/// How a stage's checkpoint was obtained in this run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Outcome {
+    /// Reused: a complete checkpoint with the same key existed.
+    Cached,
+    /// Continued from the last finished epoch of an interrupted run.
+    Resumed {
+        /// Epochs that were already done.
+        from_epoch: usize,
+    },
+    /// Trained from scratch.
+    Trained,
+}
+
+/// What a stage did, for the run's summary.
+#[derive(Debug, Clone)]
+pub struct StageReport {
+    /// Stage name (`r`, `r_adapt`, `d`, `b`).
+    pub stage: String,
+    /// Cached, resumed or trained.
+    pub outcome: Outcome,
+    /// The stage's cache key.
+    pub key: String,
+    /// Its checkpoint folder.
+    pub dir: PathBuf,
+    /// Epochs of the stage.
+    pub epochs: usize,
+    /// Mean training loss of the last epoch.
+    pub final_loss: f64,
+    /// Wall time in this run.
+    pub seconds: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct StageState {
+    stage: String,
+    key: String,
+    epochs: usize,
+    epochs_done: usize,
+    losses: Vec<f64>,
+    /// SHA-256 of the weights after each epoch (see `weights_sha256`).
+    weights_sha256: Vec<String>,
+}
+
+/// The cache key of a stage: SHA-256 over its name, code version and
+/// every input that determines its weights.
+pub fn stage_key(stage: &str, code_version: u32, inputs: &[&str]) -> String {
+    let mut text = format!("rdb-train stage {stage} v{code_version}\n");
+    for i in inputs {
+        text.push_str(i);
+        text.push('\n');
+    }
+    rdb_core::sha256_hex(text.as_bytes())
+}
+
+/// One stage to run.
+pub(crate) struct Stage<'a> {
+    pub(crate) name: &'static str,
+    pub(crate) key: String,
+    pub(crate) dir: PathBuf,
+    pub(crate) epochs: usize,
+    pub(crate) batches: usize,
+    pub(crate) config_toml: String,
+    pub(crate) reporter: &'a dyn Reporter,
+}
+
+impl Stage<'_> {
+    /// `root/<fold>/<name>-<first 16 hex digits of the key>`.
+    pub(crate) fn dir_for(root: &Path, fold: &str, name: &str, key: &str) -> PathBuf {
+        root.join(fold).join(format!("{name}-{}", &key[..16]))
+    }
+
+    /// Where the final (or latest) weights of this stage are.
+    pub(crate) fn model_path(&self, epoch: usize) -> PathBuf {
+        self.dir.join(format!("epoch-{epoch}")).join("model.bpk")
+    }
+}
+
+fn io<'a>(op: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> Error + 'a {
+    move |source| {
+        Error::Core(rdb_core::Error::Io {
+            op,
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+}
+
+fn write_text(path: &Path, text: &str) -> Result<()> {
+    rdb_core::write_atomic::<_, Error>(path, |w| {
+        std::io::Write::write_all(w, text.as_bytes()).map_err(io("write", path))
+    })
+}
+
+fn read_state(dir: &Path) -> Option<StageState> {
+    let text = std::fs::read_to_string(dir.join("state.json")).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// Whether the stage has a complete checkpoint that this run will reuse.
+pub(crate) fn will_reuse(stage: &Stage, force: bool) -> bool {
+    !force
+        && read_state(&stage.dir).is_some_and(|s| {
+            s.key == stage.key && s.epochs == stage.epochs && s.epochs_done == s.epochs
+        })
+}
+
+/// Runs a stage: reuses a complete checkpoint, resumes an interrupted one,
+/// or trains from `model` and `optim`; `epoch(model, optim, e)` trains one
+/// epoch and returns its mean loss.
+pub(crate) fn run<M: Module>(
+    stage: &Stage,
+    force: bool,
+    mut model: M,
+    mut optim: ModuleOptimizer,
+    mut epoch: impl FnMut(M, &mut ModuleOptimizer, usize) -> Result<(M, f64)>,
+) -> Result<(M, StageReport)> {
+    let start = Instant::now();
+    if force && stage.dir.exists() {
+        std::fs::remove_dir_all(&stage.dir).map_err(io("remove", &stage.dir))?;
+    }
+    let mut state = read_state(&stage.dir)
+        .filter(|s| s.key == stage.key && s.epochs == stage.epochs && s.epochs_done <= s.epochs)
+        .unwrap_or(StageState {
+            stage: stage.name.to_string(),
+            key: stage.key.clone(),
+            epochs: stage.epochs,
+            epochs_done: 0,
+            losses: Vec::new(),
+            weights_sha256: Vec::new(),
+        });
+    let done = state.epochs_done;
+    if done > 0 {
+        let path = stage.model_path(done);
+        model = model.try_load_file(&path).map_err(|e| Error::Checkpoint {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        let opath = path.with_file_name("optim.bpk");
+        optim = optim.load(&opath).map_err(|e| Error::Checkpoint {
+            path: opath.clone(),
+            message: e.to_string(),
+        })?;
+    }
+    let outcome = match done {
+        0 => Outcome::Trained,
+        d if d == stage.epochs => Outcome::Cached,
+        d => Outcome::Resumed { from_epoch: d },
+    };
+    std::fs::create_dir_all(&stage.dir).map_err(io("create folder", &stage.dir))?;
+    write_text(&stage.dir.join("config.toml"), &stage.config_toml)?;
+    stage
+        .reporter
+        .stage_started(stage.name, stage.epochs, stage.batches, done);
+    for e in done..stage.epochs {
+        let (trained, loss) = epoch(model, &mut optim, e)?;
+        model = trained;
+        // The epoch's folder is complete before state.json names it.
+        let final_dir = stage.dir.join(format!("epoch-{}", e + 1));
+        let partial = stage.dir.join(format!(".epoch-{}.partial", e + 1));
+        if partial.exists() {
+            std::fs::remove_dir_all(&partial).map_err(io("remove", &partial))?;
+        }
+        std::fs::create_dir_all(&partial).map_err(io("create folder", &partial))?;
+        let mpath = partial.join("model.bpk");
+        model
+            .clone()
+            .save_file(&mpath)
+            .map_err(|err| Error::Checkpoint {
+                path: mpath.clone(),
+                message: err.to_string(),
+            })?;
+        let opath = partial.join("optim.bpk");
+        optim.save(&opath).map_err(|err| Error::Checkpoint {
+            path: opath.clone(),
+            message: err.to_string(),
+        })?;
+        if final_dir.exists() {
+            std::fs::remove_dir_all(&final_dir).map_err(io("remove", &final_dir))?;
+        }
+        std::fs::rename(&partial, &final_dir).map_err(io("rename into", &final_dir))?;
+        state.epochs_done = e + 1;
+        state.losses.push(loss);
+        state
+            .weights_sha256
+            .push(crate::stages::weights_sha256(&model));
+        write_text(
+            &stage.dir.join("state.json"),
+            &serde_json::to_string_pretty(&state).map_err(|err| Error::Data(err.to_string()))?,
+        )?;
+        let csv: String = std::iter::once("epoch,loss\n".to_string())
+            .chain(
+                state
+                    .losses
+                    .iter()
+                    .enumerate()
+                    .map(|(i, l)| format!("{},{l}\n", i + 1)),
+            )
+            .collect();
+        write_text(&stage.dir.join("losses.csv"), &csv)?;
+        // Only the latest epoch is kept: it is all a resume needs.
+        let previous = stage.dir.join(format!("epoch-{e}"));
+        if e > 0 && previous.exists() {
+            std::fs::remove_dir_all(&previous).map_err(io("remove", &previous))?;
+        }
+        stage.reporter.epoch_done(stage.name, e, loss);
+    }
+    let report = StageReport {
+        stage: stage.name.to_string(),
+        outcome,
+        key: stage.key.clone(),
+        dir: stage.dir.clone(),
+        epochs: stage.epochs,
+        final_loss: state.losses.last().copied().unwrap_or(f64::NAN),
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    stage.reporter.stage_done(&report);
+    Ok((model, report))
+}

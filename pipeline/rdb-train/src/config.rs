@@ -1,0 +1,268 @@
+//! The training config: one TOML with every hyper-parameter, defaults in
+//! code, overridable by a file and by `key=value` settings.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Result};
+
+/// Every hyper-parameter of a training run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Seed of every random draw (weights, noise, shuffling).
+    pub seed: u64,
+    /// The scenes of the leave-one-out folds (frame and agent tables of these names).
+    pub scenes: Vec<String>,
+    /// Training window: `seq_len` steps, each predicting the next frame.
+    pub seq_len: usize,
+    /// Agent slots of D's conditioning vector.
+    pub max_agents: usize,
+    /// Fraction of the test scene's frames R adapts on (the first ones).
+    pub adapt_fraction: f64,
+    /// R on the training scenes.
+    pub r: RConfig,
+    /// R fine-tuned on the test scene's frames (images only).
+    pub adapt: OptimConfig,
+    /// D on the training scenes.
+    pub d: DConfig,
+    /// B on the training scenes, D frozen.
+    pub b: BConfig,
+}
+
+/// Epochs, batch and learning rate of a stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimConfig {
+    /// Passes over the stage's data.
+    pub epochs: usize,
+    /// Samples per step (frames for R, windows for D and B).
+    pub batch: usize,
+    /// Adam's learning rate.
+    pub lr: f64,
+}
+
+/// R's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RConfig {
+    /// Latent size (96 crowds, 32 robot).
+    pub latent: usize,
+    /// Weight of MMD against reconstruction.
+    pub mmd_weight: f64,
+    /// Optimisation.
+    #[serde(flatten)]
+    pub optim: OptimConfig,
+}
+
+/// D's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DConfig {
+    /// LSTM units.
+    pub hidden: usize,
+    /// Mixture components.
+    pub mixtures: usize,
+    /// Agents embedding size.
+    pub agent_embedding: usize,
+    /// Gradient clipping by value.
+    pub clip: f64,
+    /// Optimisation.
+    #[serde(flatten)]
+    pub optim: OptimConfig,
+}
+
+/// B's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BConfig {
+    /// What B reads besides the position: `s`, `s,l`, `s,h` or `s,l,h`.
+    pub inputs: String,
+    /// Embedding size.
+    pub embedding: usize,
+    /// LSTM units.
+    pub hidden: usize,
+    /// Gradient clipping by global norm.
+    pub clip: f64,
+    /// Optimisation.
+    #[serde(flatten)]
+    pub optim: OptimConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            seed: 123_456,
+            scenes: ["eth", "hotel", "univ", "zara01", "zara02"]
+                .map(String::from)
+                .to_vec(),
+            seq_len: 8,
+            max_agents: 50,
+            adapt_fraction: 1.0,
+            r: RConfig {
+                latent: 96,
+                mmd_weight: 1.0,
+                optim: OptimConfig {
+                    epochs: 4,
+                    batch: 32,
+                    lr: 1e-3,
+                },
+            },
+            adapt: OptimConfig {
+                epochs: 2,
+                batch: 32,
+                lr: 5e-4,
+            },
+            d: DConfig {
+                hidden: 768,
+                mixtures: 5,
+                agent_embedding: 100,
+                clip: 1.0,
+                optim: OptimConfig {
+                    epochs: 6,
+                    batch: 32,
+                    lr: 1e-3,
+                },
+            },
+            b: BConfig {
+                inputs: "s,l,h".to_string(),
+                embedding: 64,
+                hidden: 128,
+                clip: 10.0,
+                optim: OptimConfig {
+                    epochs: 6,
+                    batch: 16,
+                    lr: 3e-3,
+                },
+            },
+        }
+    }
+}
+
+/// What B reads, parsed from `b.inputs`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BInputs {
+    /// R's latent `l_t`.
+    pub latent: bool,
+    /// D's hidden state `h_t`.
+    pub hidden: bool,
+}
+
+impl BConfig {
+    /// Parses `inputs`.
+    pub fn parsed_inputs(&self) -> Result<BInputs> {
+        let parts: Vec<&str> = self.inputs.split(',').map(str::trim).collect();
+        if parts.first() != Some(&"s") || parts.iter().any(|p| !["s", "l", "h"].contains(p)) {
+            return Err(Error::Config(format!(
+                "b.inputs = {:?}: expected s, s,l, s,h or s,l,h",
+                self.inputs
+            )));
+        }
+        Ok(BInputs {
+            latent: parts.contains(&"l"),
+            hidden: parts.contains(&"h"),
+        })
+    }
+}
+
+impl TrainConfig {
+    /// The defaults, overridden by a TOML file and then by `key=value`
+    /// settings (dotted keys, TOML values: `r.epochs=2`, `b.inputs="s"`).
+    pub fn load(file: Option<&Path>, sets: &[String]) -> Result<Self> {
+        let mut table =
+            toml::Table::try_from(Self::default()).map_err(|e| Error::Config(e.to_string()))?;
+        if let Some(path) = file {
+            let text = std::fs::read_to_string(path).map_err(|e| rdb_core::Error::Io {
+                op: "read",
+                path: path.to_path_buf(),
+                source: e,
+            })?;
+            let over: toml::Table = toml::from_str(&text)
+                .map_err(|e| Error::Config(format!("{}: {e}", path.display())))?;
+            merge(&mut table, over);
+        }
+        for set in sets {
+            let (key, value) = set
+                .split_once('=')
+                .ok_or_else(|| Error::Config(format!("--set {set:?}: expected key=value")))?;
+            // A bare word is a string; anything else is read as TOML.
+            let value = toml::from_str::<toml::Table>(&format!("v = {value}"))
+                .ok()
+                .and_then(|mut t| t.remove("v"))
+                .unwrap_or_else(|| toml::Value::String(value.to_string()));
+            let mut node = &mut table;
+            let parts: Vec<&str> = key.trim().split('.').collect();
+            for part in &parts[..parts.len() - 1] {
+                node = node
+                    .get_mut(*part)
+                    .and_then(toml::Value::as_table_mut)
+                    .ok_or_else(|| Error::Config(format!("--set {set:?}: no section {part:?}")))?;
+            }
+            let last = parts[parts.len() - 1];
+            if !node.contains_key(last) {
+                return Err(Error::Config(format!("--set {set:?}: no setting {key:?}")));
+            }
+            node.insert(last.to_string(), value);
+        }
+        let config: Self = table.try_into().map_err(|e| Error::Config(e.to_string()))?;
+        config.b.parsed_inputs()?;
+        if !(0.0..=1.0).contains(&config.adapt_fraction) || config.seq_len == 0 {
+            return Err(Error::Config(
+                "adapt_fraction must be in [0, 1] and seq_len positive".to_string(),
+            ));
+        }
+        Ok(config)
+    }
+
+    /// The config as TOML, as saved beside each checkpoint.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+}
+
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sets_override_defaults() {
+        let c = TrainConfig::load(
+            None,
+            &[
+                "r.epochs=2".into(),
+                "b.inputs=\"s,h\"".into(),
+                "seed=7".into(),
+            ],
+        )
+        .unwrap();
+        assert_eq!((c.r.optim.epochs, c.seed), (2, 7));
+        assert_eq!(
+            c.b.parsed_inputs().unwrap(),
+            BInputs {
+                latent: false,
+                hidden: true
+            }
+        );
+        assert!(TrainConfig::load(None, &["r.epoch=2".into()]).is_err());
+        assert!(TrainConfig::load(None, &["b.inputs=x".into()]).is_err());
+    }
+
+    #[test]
+    fn default_round_trips_through_toml() {
+        let c = TrainConfig::default();
+        let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
+        assert_eq!(back, c);
+    }
+}

@@ -1,0 +1,377 @@
+//! Training: R, then R adapted to the test scene, then D, then B, over the
+//! frame and agent tables of a leave-one-out fold.
+//!
+//! Each stage is a cached step (see [`cache`]): a second run on unchanged
+//! inputs trains nothing, a changed input retrains exactly the stages
+//! downstream of it, and a killed run resumes from its last finished epoch.
+
+pub mod cache;
+mod config;
+mod data;
+mod stages;
+
+use std::path::{Path, PathBuf};
+
+use burn::optim::AdamConfig;
+use burn::optim::grad_clipping::GradientClippingConfig;
+use burn::prelude::*;
+use rdb_models::{AgentLstmConfig, InfoVaeConfig, MdnRnnConfig};
+
+pub use cache::{Outcome, StageReport};
+pub use config::{BConfig, BInputs, DConfig, OptimConfig, RConfig, TrainConfig};
+pub use data::SceneTables;
+pub use stages::weights_sha256;
+
+/// A failure of training, naming the stage, file or setting.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A loss became NaN or infinite; the last good checkpoint is intact.
+    #[error(
+        "stage {stage}: loss is {value} at epoch {epoch}, batch {batch}; the last finished epoch's checkpoint is kept"
+    )]
+    NonFinite {
+        /// Stage name.
+        stage: String,
+        /// 1-based epoch.
+        epoch: usize,
+        /// 1-based batch.
+        batch: usize,
+        /// The loss.
+        value: f64,
+    },
+    /// A table the fold needs is absent.
+    #[error("table not found: {} (run `just ingest` first)", .0.display())]
+    MissingTable(PathBuf),
+    /// A checkpoint could not be written or read.
+    #[error("checkpoint {}: {message}", path.display())]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
+    /// The config is invalid.
+    #[error("config: {0}")]
+    Config(String),
+    /// The data cannot be trained on.
+    #[error("data: {0}")]
+    Data(String),
+    /// A shared-type failure (IO, tables).
+    #[error(transparent)]
+    Core(#[from] rdb_core::Error),
+}
+
+/// The result type of this crate.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Receives progress as stages run (the CLI draws bars from it).
+pub trait Reporter: Sync {
+    /// A stage starts at `first_epoch` of `epochs`, with `batches` per epoch.
+    fn stage_started(&self, _stage: &str, _epochs: usize, _batches: usize, _first_epoch: usize) {}
+    /// One batch trained.
+    fn batch_done(&self, _stage: &str, _epoch: usize, _loss: f64) {}
+    /// One epoch trained and checkpointed.
+    fn epoch_done(&self, _stage: &str, _epoch: usize, _loss: f64) {}
+    /// A stage finished (cached, resumed or trained).
+    fn stage_done(&self, _report: &StageReport) {}
+}
+
+/// A reporter that reports nothing.
+pub struct Silent;
+impl Reporter for Silent {}
+
+/// The stages in order.
+pub const STAGES: [&str; 4] = ["r", "r_adapt", "d", "b"];
+
+/// Code versions: bump one when its training code changes what it computes,
+/// so that cached checkpoints of that stage (and downstream) are retrained.
+const CODE_VERSION: [u32; 4] = [1, 1, 1, 1];
+
+/// Where training reads and writes.
+#[derive(Debug, Clone)]
+pub struct TrainPaths {
+    /// The frame and agent tables (`recordings/tables`).
+    pub tables: PathBuf,
+    /// The checkpoint root (`checkpoints`).
+    pub checkpoints: PathBuf,
+}
+
+/// What a fold's run did, stage by stage.
+#[derive(Debug, Clone)]
+pub struct FoldReport {
+    /// The test scene.
+    pub fold: String,
+    /// One report per stage, in order.
+    pub stages: Vec<StageReport>,
+}
+
+/// Trains the fold whose test scene is `fold`; `force` retrains from that stage on.
+pub fn train_fold(
+    fold: &str,
+    config: &TrainConfig,
+    paths: &TrainPaths,
+    force: Option<&str>,
+    reporter: &dyn Reporter,
+) -> Result<FoldReport> {
+    if !config.scenes.iter().any(|s| s == fold) {
+        return Err(Error::Config(format!(
+            "fold {fold:?} is not one of the scenes {:?}",
+            config.scenes
+        )));
+    }
+    let force_from = match force {
+        None => STAGES.len(),
+        Some(f) => STAGES
+            .iter()
+            .position(|s| *s == f)
+            .ok_or_else(|| Error::Config(format!("--force {f:?}: stages are {STAGES:?}")))?,
+    };
+    let forced = |i: usize| i >= force_from;
+    let train: Vec<SceneTables> = config
+        .scenes
+        .iter()
+        .filter(|s| *s != fold)
+        .map(|s| SceneTables::load(&paths.tables, s))
+        .collect::<Result<_>>()?;
+    let test = SceneTables::load(&paths.tables, fold)?;
+    let plain = rdb_models::cpu_device();
+    let device = plain.clone().autodiff();
+    let seed = config.seed.to_string();
+    let stage =
+        |i: usize, key: String, epochs: usize, batches: usize, section: String| cache::Stage {
+            name: STAGES[i],
+            dir: cache::Stage::dir_for(&paths.checkpoints, fold, STAGES[i], &key),
+            key,
+            epochs,
+            batches,
+            config_toml: format!(
+                "# stage {} of fold {fold}\n{section}\n# whole run config\n{}",
+                STAGES[i],
+                config.to_toml()
+            ),
+            reporter,
+        };
+    let section = |v: &dyn erased::Section| v.toml();
+    let mut reports = Vec::new();
+
+    // R on the training scenes' frames.
+    let train_images: Vec<&[u8]> = train
+        .iter()
+        .flat_map(|s| s.images.iter().map(Vec::as_slice))
+        .collect();
+    let r_section = section(&config.r);
+    let hashes: Vec<&str> = train.iter().map(|s| s.frames_sha256.as_str()).collect();
+    let r_key = cache::stage_key(
+        STAGES[0],
+        CODE_VERSION[0],
+        &[&[seed.as_str(), r_section.as_str()][..], &hashes].concat(),
+    );
+    let r_stage = stage(
+        0,
+        r_key.clone(),
+        config.r.optim.epochs,
+        stages::batches(train_images.len(), config.r.optim.batch),
+        r_section,
+    );
+    stages::seed_init(&device, config.seed, STAGES[0]);
+    let r_init = InfoVaeConfig::new()
+        .with_latent(config.r.latent)
+        .with_mmd_weight(config.r.mmd_weight)
+        .init(&device);
+    let (r, report) = stages::fit_r(
+        &stages::Run {
+            stage: &r_stage,
+            force: forced(0),
+            device: &device,
+            seed: config.seed,
+        },
+        &config.r.optim,
+        r_init,
+        &train_images,
+    )?;
+    reports.push(report);
+
+    // R adapted to the test scene: images only, never positions.
+    let adapt_n = ((test.len() as f64) * config.adapt_fraction).round() as usize;
+    let adapt_images: Vec<&[u8]> = test.images[..adapt_n].iter().map(Vec::as_slice).collect();
+    let adapt_section = format!(
+        "{}adapt_fraction = {}\n",
+        section(&config.adapt),
+        config.adapt_fraction
+    );
+    let adapt_key = cache::stage_key(
+        STAGES[1],
+        CODE_VERSION[1],
+        &[&seed, &adapt_section, &r_key, &test.frames_sha256],
+    );
+    let adapt_stage = stage(
+        1,
+        adapt_key,
+        config.adapt.epochs,
+        stages::batches(adapt_n, config.adapt.batch),
+        adapt_section,
+    );
+    let (_, report) = stages::fit_r(
+        &stages::Run {
+            stage: &adapt_stage,
+            force: forced(1),
+            device: &device,
+            seed: config.seed,
+        },
+        &config.adapt,
+        r.clone(),
+        &adapt_images,
+    )?;
+    reports.push(report);
+
+    // D on the training scenes: R's latents and every agent's position.
+    // Latents and B's windows are only computed for a stage that will train.
+    let d_section = format!(
+        "{}seq_len = {}\nmax_agents = {}\n",
+        section(&config.d),
+        config.seq_len,
+        config.max_agents
+    );
+    let agent_hashes: Vec<&str> = train.iter().map(|s| s.agents_sha256.as_str()).collect();
+    let d_key = cache::stage_key(
+        STAGES[2],
+        CODE_VERSION[2],
+        &[
+            &[seed.as_str(), d_section.as_str(), r_key.as_str()][..],
+            &agent_hashes,
+        ]
+        .concat(),
+    );
+    let d_windows = data::windows(&train, config.seq_len + 1).len();
+    let d_stage = stage(
+        2,
+        d_key.clone(),
+        config.d.optim.epochs,
+        stages::batches(d_windows, config.d.optim.batch),
+        d_section,
+    );
+    let b_section = format!("{}seq_len = {}\n", section(&config.b), config.seq_len);
+    let b_key = cache::stage_key(
+        STAGES[3],
+        CODE_VERSION[3],
+        &[
+            &[
+                seed.as_str(),
+                b_section.as_str(),
+                r_key.as_str(),
+                d_key.as_str(),
+            ][..],
+            &agent_hashes,
+        ]
+        .concat(),
+    );
+    let b_stage = stage(
+        3,
+        b_key,
+        config.b.optim.epochs,
+        stages::batches(d_windows, config.b.optim.batch),
+        b_section,
+    );
+    let need_b = !cache::will_reuse(&b_stage, forced(3));
+    let need_latents = need_b || !cache::will_reuse(&d_stage, forced(2));
+    let r_valid = r.valid();
+    let latents: Vec<Vec<Vec<f32>>> = if need_latents {
+        train
+            .iter()
+            .map(|s| stages::encode_all(&r_valid, &s.images, &plain))
+            .collect::<Result<_>>()?
+    } else {
+        Vec::new()
+    };
+    let d_data = stages::DData {
+        scenes: &train,
+        latents: &latents,
+        seq_len: config.seq_len,
+        max_agents: config.max_agents,
+    };
+    let d_config = MdnRnnConfig::new()
+        .with_latent(config.r.latent)
+        .with_hidden(config.d.hidden)
+        .with_mixtures(config.d.mixtures)
+        .with_max_agents(config.max_agents)
+        .with_agent_embedding(config.d.agent_embedding);
+    let d_optim = AdamConfig::new()
+        .with_grad_clipping(Some(GradientClippingConfig::Value(config.d.clip as f32)));
+    stages::seed_init(&device, config.seed, STAGES[2]);
+    let d_init = d_config.init(&device);
+    let (d, report) = stages::fit_d(
+        &stages::Run {
+            stage: &d_stage,
+            force: forced(2),
+            device: &device,
+            seed: config.seed,
+        },
+        &config.d.optim,
+        d_optim,
+        d_init,
+        &d_data,
+    )?;
+    reports.push(report);
+
+    // B on the training scenes with D frozen.
+    let inputs = config.b.parsed_inputs()?;
+    let b_windows = if need_b {
+        stages::b_windows(&d_data, &d.valid(), inputs, &plain)?
+    } else {
+        Vec::new()
+    };
+    let scene_width = if inputs.latent { config.r.latent } else { 0 }
+        + if inputs.hidden { config.d.hidden } else { 0 };
+    stages::seed_init(&device, config.seed, STAGES[3]);
+    let b_init = AgentLstmConfig::new(scene_width)
+        .with_embedding(config.b.embedding)
+        .with_hidden(config.b.hidden)
+        .init(&device);
+    let b_optim = AdamConfig::new()
+        .with_grad_clipping(Some(GradientClippingConfig::Norm(config.b.clip as f32)));
+    let (_, report) = stages::fit_b(
+        &stages::Run {
+            stage: &b_stage,
+            force: forced(3),
+            device: &device,
+            seed: config.seed,
+        },
+        &config.b.optim,
+        b_optim,
+        b_init,
+        &b_windows,
+        config.seq_len,
+    )?;
+    reports.push(report);
+
+    Ok(FoldReport {
+        fold: fold.to_string(),
+        stages: reports,
+    })
+}
+
+/// The final weights of a stage's checkpoint folder.
+pub fn final_weights(report: &StageReport) -> PathBuf {
+    report
+        .dir
+        .join(format!("epoch-{}", report.epochs))
+        .join("model.bpk")
+}
+
+/// Whether `dir` holds a complete checkpoint (every epoch recorded).
+pub fn is_complete(dir: &Path) -> bool {
+    dir.join("state.json").exists()
+}
+
+mod erased {
+    /// A config section as the TOML that goes into its stage's key.
+    pub(crate) trait Section {
+        fn toml(&self) -> String;
+    }
+    impl<T: serde::Serialize> Section for T {
+        fn toml(&self) -> String {
+            toml::to_string(self).unwrap_or_default()
+        }
+    }
+}

@@ -1,0 +1,357 @@
+//! The training loop of each stage, one explicit loop per module (their
+//! losses are custom: MMD, mixture and bivariate negative log-likelihoods).
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rdb_models::{AgentLstm, InfoVae, MdnRnn};
+
+use crate::cache::{Stage, StageReport, run};
+use crate::config::{BInputs, OptimConfig};
+use crate::data::{self, SceneTables, Window};
+use crate::{Error, Result};
+
+/// The seed of one epoch of one stage: a resumed run draws exactly what an
+/// uninterrupted one would have.
+fn epoch_seed(seed: u64, stage: &str, epoch: usize) -> u64 {
+    let digest = rdb_core::sha256_hex(format!("{seed}/{stage}/{epoch}").as_bytes());
+    u64::from_str_radix(&digest[..16], 16).unwrap_or(seed)
+}
+
+/// Seeds the device for a stage's fresh weights, so they depend on the
+/// run's seed and the stage alone.
+pub(crate) fn seed_init(device: &Device, seed: u64, stage: &str) {
+    device.seed(epoch_seed(seed, &format!("{stage}/init"), 0));
+}
+
+fn shuffled(n: usize, seed: u64) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    order
+}
+
+fn finite(stage: &str, epoch: usize, batch: usize, loss: &Tensor<1>) -> Result<f64> {
+    let v = f64::from(loss.clone().into_scalar::<f32>());
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(Error::NonFinite {
+            stage: stage.to_string(),
+            epoch: epoch + 1,
+            batch: batch + 1,
+            value: v,
+        })
+    }
+}
+
+/// Batches per epoch of `n` samples.
+pub(crate) fn batches(n: usize, batch: usize) -> usize {
+    n.div_ceil(batch.max(1))
+}
+
+/// What every stage's loop needs besides its data: the stage, whether it is
+/// forced, the autodiff device and the run's seed.
+pub(crate) struct Run<'a> {
+    pub(crate) stage: &'a Stage<'a>,
+    pub(crate) force: bool,
+    pub(crate) device: &'a Device,
+    pub(crate) seed: u64,
+}
+
+/// Trains (or adapts) R on `images`, starting from `model`.
+pub(crate) fn fit_r(
+    ctx: &Run,
+    optim: &OptimConfig,
+    model: InfoVae,
+    images: &[&[u8]],
+) -> Result<(InfoVae, StageReport)> {
+    let Run {
+        stage,
+        force,
+        device,
+        seed,
+    } = *ctx;
+    let latent = model.latent();
+    run(
+        stage,
+        force,
+        model,
+        AdamConfig::new().init(),
+        |mut m, o: &mut ModuleOptimizer, e| {
+            let s = epoch_seed(seed, stage.name, e);
+            device.seed(s);
+            let mut sum = 0.0;
+            let order = shuffled(images.len(), s);
+            for (b, chunk) in order.chunks(optim.batch.max(1)).enumerate() {
+                let batch: Vec<&[u8]> = chunk.iter().map(|&i| images[i]).collect();
+                let x = data::frames_tensor(&batch, device);
+                let noise = Tensor::<2>::random(
+                    [batch.len(), latent],
+                    Distribution::Normal(0.0, 1.0),
+                    device,
+                );
+                let prior = Tensor::<2>::random(
+                    [batch.len(), latent],
+                    Distribution::Normal(0.0, 1.0),
+                    device,
+                );
+                let out = m.forward(x.clone(), noise);
+                let (loss, _, _) = m.loss(x, &out, prior);
+                let v = finite(stage.name, e, b, &loss)?;
+                sum += v;
+                stage.reporter.batch_done(stage.name, e, v);
+                let grads = GradientsParams::from_grads(loss.backward(), &m);
+                m = o.step(optim.lr, m, grads);
+            }
+            Ok((m, sum / batches(images.len(), optim.batch) as f64))
+        },
+    )
+}
+
+/// Posterior means of every image, `[frames][latent]`.
+pub(crate) fn encode_all(
+    r: &InfoVae,
+    images: &[Vec<u8>],
+    device: &Device,
+) -> Result<Vec<Vec<f32>>> {
+    let mut out = Vec::with_capacity(images.len());
+    for chunk in images.chunks(64) {
+        let batch: Vec<&[u8]> = chunk.iter().map(Vec::as_slice).collect();
+        let (mu, _) = r.encode(data::frames_tensor(&batch, device));
+        let [n, l] = mu.dims();
+        let flat: Vec<f32> = mu
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| Error::Data(format!("{e:?}")))?;
+        out.extend((0..n).map(|i| flat[i * l..(i + 1) * l].to_vec()));
+    }
+    Ok(out)
+}
+
+/// The inputs of D for a batch of windows: latents `[b, len, l]` and agents `[b, len - 1, a * 3]`.
+fn d_batch(
+    windows: &[Window],
+    scenes: &[SceneTables],
+    latents: &[Vec<Vec<f32>>],
+    len: usize,
+    max_agents: usize,
+    device: &Device,
+) -> (Tensor<3>, Tensor<3>) {
+    let l = latents[0][0].len();
+    let width = max_agents * 3;
+    let mut z = Vec::with_capacity(windows.len() * len * l);
+    let mut a = vec![0f32; windows.len() * (len - 1) * width];
+    for (w, win) in windows.iter().enumerate() {
+        for t in 0..len {
+            z.extend_from_slice(&latents[win.scene][win.start + t]);
+            if t + 1 < len {
+                let off = (w * (len - 1) + t) * width;
+                data::agents_vector(
+                    &scenes[win.scene].agents[win.start + t],
+                    max_agents,
+                    &mut a[off..off + width],
+                );
+            }
+        }
+    }
+    let b = windows.len();
+    (
+        Tensor::from_data(TensorData::new(z, [b, len, l]), device),
+        Tensor::from_data(TensorData::new(a, [b, len - 1, width]), device),
+    )
+}
+
+/// Everything D trains on.
+pub(crate) struct DData<'a> {
+    pub(crate) scenes: &'a [SceneTables],
+    pub(crate) latents: &'a [Vec<Vec<f32>>],
+    pub(crate) seq_len: usize,
+    pub(crate) max_agents: usize,
+}
+
+/// Trains D on windows of `seq_len + 1` frames: each step predicts the next latent.
+pub(crate) fn fit_d(
+    ctx: &Run,
+    optim: &OptimConfig,
+    optimizer: AdamConfig,
+    model: MdnRnn,
+    d: &DData,
+) -> Result<(MdnRnn, StageReport)> {
+    let Run {
+        stage,
+        force,
+        device,
+        seed,
+    } = *ctx;
+    let windows = data::windows(d.scenes, d.seq_len + 1);
+    let t = d.seq_len;
+    run(
+        stage,
+        force,
+        model,
+        optimizer.init(),
+        |mut m, o: &mut ModuleOptimizer, e| {
+            if windows.is_empty() {
+                return Err(Error::Data(format!(
+                    "no window of {} frames in the training scenes",
+                    t + 1
+                )));
+            }
+            let s = epoch_seed(seed, stage.name, e);
+            device.seed(s);
+            let order = shuffled(windows.len(), s);
+            let mut sum = 0.0;
+            for (b, chunk) in order.chunks(optim.batch.max(1)).enumerate() {
+                let batch: Vec<Window> = chunk.iter().map(|&i| windows[i]).collect();
+                let (z, agents) = d_batch(&batch, d.scenes, d.latents, t + 1, d.max_agents, device);
+                let (out, _, _) = m.forward(z.clone().narrow(1, 0, t), agents, None);
+                let loss = m.loss(&out, z.narrow(1, 1, t));
+                let v = finite(stage.name, e, b, &loss)?;
+                sum += v;
+                stage.reporter.batch_done(stage.name, e, v);
+                let grads = GradientsParams::from_grads(loss.backward(), &m);
+                m = o.step(optim.lr, m, grads);
+            }
+            Ok((m, sum / batches(windows.len(), optim.batch) as f64))
+        },
+    )
+}
+
+/// One window of B's data: the scene vector per step and the agents' tracks.
+pub(crate) struct BWindow {
+    /// `[len - 1][scene]`, flattened.
+    scene: Vec<f32>,
+    tracks: data::AgentTracks,
+}
+
+/// Precomputes B's windows: `[l_t, h_t]` from frozen R latents and D (run
+/// from a zero state at each window's start, as the authors do).
+pub(crate) fn b_windows(
+    d: &DData,
+    frozen: &MdnRnn,
+    inputs: BInputs,
+    device: &Device,
+) -> Result<Vec<BWindow>> {
+    let windows = data::windows(d.scenes, d.seq_len + 1);
+    let t = d.seq_len;
+    let mut out = Vec::with_capacity(windows.len());
+    for chunk in windows.chunks(64) {
+        let (z, agents) = d_batch(chunk, d.scenes, d.latents, t + 1, d.max_agents, device);
+        let z_in = z.narrow(1, 0, t);
+        let mut parts = Vec::new();
+        if inputs.latent {
+            parts.push(z_in.clone());
+        }
+        if inputs.hidden {
+            let (_, h, _) = frozen.forward(z_in, agents, None);
+            parts.push(h);
+        }
+        let scene: Vec<f32> = if parts.is_empty() {
+            Vec::new()
+        } else {
+            Tensor::cat(parts, 2)
+                .into_data()
+                .try_to_vec::<f32>()
+                .map_err(|e| Error::Data(format!("{e:?}")))?
+        };
+        let per = scene.len() / chunk.len().max(1);
+        for (i, w) in chunk.iter().enumerate() {
+            out.push(BWindow {
+                scene: scene[i * per..(i + 1) * per].to_vec(),
+                tracks: data::agent_tracks(&d.scenes[w.scene], w.start, t + 1),
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Trains B with D frozen, on every agent of each window.
+pub(crate) fn fit_b(
+    ctx: &Run,
+    optim: &OptimConfig,
+    optimizer: AdamConfig,
+    model: AgentLstm,
+    windows: &[BWindow],
+    seq_len: usize,
+) -> Result<(AgentLstm, StageReport)> {
+    let Run {
+        stage,
+        force,
+        device,
+        seed,
+    } = *ctx;
+    let t = seq_len;
+    let usable: Vec<usize> = (0..windows.len())
+        .filter(|&i| !windows[i].tracks.positions.is_empty())
+        .collect();
+    run(
+        stage,
+        force,
+        model,
+        optimizer.init(),
+        |mut m, o: &mut ModuleOptimizer, e| {
+            if usable.is_empty() {
+                return Err(Error::Data("no agents in the training windows".to_string()));
+            }
+            let s = epoch_seed(seed, stage.name, e);
+            device.seed(s);
+            let order = shuffled(usable.len(), s);
+            let mut sum = 0.0;
+            for (b, chunk) in order.chunks(optim.batch.max(1)).enumerate() {
+                let (mut pos, mut next, mut mask, mut scene) =
+                    (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+                let mut n = 0;
+                let mut width = 0;
+                for &k in chunk {
+                    let w = &windows[usable[k]];
+                    width = w.scene.len() / t;
+                    for (p, present) in w.tracks.positions.iter().zip(&w.tracks.present) {
+                        for step in 0..t {
+                            pos.extend_from_slice(&p[step]);
+                            next.extend_from_slice(&p[step + 1]);
+                            mask.push(if present[step] && present[step + 1] {
+                                1.0f32
+                            } else {
+                                0.0
+                            });
+                        }
+                        scene.extend_from_slice(&w.scene);
+                        n += 1;
+                    }
+                }
+                let tensor = |v: Vec<f32>, d: usize| {
+                    Tensor::<3>::from_data(TensorData::new(v, [n, t, d]), device)
+                };
+                let scene = (width > 0).then(|| tensor(scene, width));
+                let (g, _) = m.forward(tensor(pos, 2), scene, None);
+                let loss = m.loss(&g, tensor(next, 2), tensor(mask, 1));
+                let v = finite(stage.name, e, b, &loss)?;
+                sum += v;
+                stage.reporter.batch_done(stage.name, e, v);
+                let grads = GradientsParams::from_grads(loss.backward(), &m);
+                m = o.step(optim.lr, m, grads);
+            }
+            Ok((m, sum / batches(usable.len(), optim.batch) as f64))
+        },
+    )
+}
+
+/// SHA-256 of a module's weights: every float parameter's values in visit
+/// order. The checkpoint files themselves carry random parameter ids, so
+/// two runs with the same seed write the same weights in different bytes.
+pub fn weights_sha256<M: Module>(model: &M) -> String {
+    struct Collect(Vec<u8>);
+    impl burn::module::ModuleVisitor for Collect {
+        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+            let data = param.val().into_data();
+            self.0.extend_from_slice(data.as_bytes());
+        }
+    }
+    let mut c = Collect(Vec::new());
+    model.visit(&mut c);
+    rdb_core::sha256_hex(&c.0)
+}

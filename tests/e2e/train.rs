@@ -1,0 +1,306 @@
+//! `rdb train` on tiny tables of the five real scenes: caching, retraining
+//! downstream of a changed table, determinism, resuming after SIGKILL, and
+//! stopping on a non-finite loss.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use super::{fails, ok, s, small_scene};
+
+const SCENES: [&str; 5] = ["eth", "hotel", "univ", "zara01", "zara02"];
+
+const TINY: &str = r#"
+seq_len = 4
+max_agents = 8
+[r]
+latent = 8
+mmd_weight = 1.0
+epochs = 2
+batch = 16
+lr = 0.001
+[adapt]
+epochs = 1
+batch = 16
+lr = 0.0005
+[d]
+hidden = 16
+mixtures = 2
+agent_embedding = 8
+clip = 1.0
+epochs = 2
+batch = 8
+lr = 0.001
+[b]
+inputs = "s,l,h"
+embedding = 8
+hidden = 16
+clip = 10.0
+epochs = 2
+batch = 8
+lr = 0.003
+"#;
+
+/// Tables of the first 150 observations of each scene, built once per test binary.
+fn fixture() -> &'static (tempfile::TempDir, PathBuf, PathBuf) {
+    static TABLES: OnceLock<(tempfile::TempDir, PathBuf, PathBuf)> = OnceLock::new();
+    TABLES.get_or_init(|| {
+        let tmp = tempfile::tempdir().unwrap();
+        let (logs, tables) = (tmp.path().join("mcap"), tmp.path().join("tables"));
+        for scene in SCENES {
+            let dir = small_scene(tmp.path(), scene, 150);
+            ok(&[
+                "ingest",
+                "--scene-dir",
+                s(&dir),
+                "--name",
+                scene,
+                "--logs",
+                s(&logs),
+                "--pictures",
+                s(&tmp.path().join("p")),
+            ]);
+        }
+        ok(&["frames", "--logs", s(&logs), "--out", s(&tables)]);
+        let config = tmp.path().join("tiny.toml");
+        std::fs::write(&config, TINY).unwrap();
+        (tmp, tables, config)
+    })
+}
+
+/// A private copy of the tables, for tests that change them.
+fn copy_tables(to: &Path) -> PathBuf {
+    let (_, tables, _) = fixture();
+    let dst = to.join("tables");
+    std::fs::create_dir_all(&dst).unwrap();
+    for e in std::fs::read_dir(tables).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, dst.join(p.file_name().unwrap())).unwrap();
+    }
+    dst
+}
+
+fn train(tables: &Path, checkpoints: &Path, extra: &[&str]) -> String {
+    let (_, _, config) = fixture();
+    let mut args = vec![
+        "train",
+        "--fold",
+        "zara01",
+        "--config",
+        s(config),
+        "--tables",
+        s(tables),
+        "--checkpoints",
+        s(checkpoints),
+    ];
+    args.extend_from_slice(extra);
+    ok(&args)
+}
+
+/// The outcome column of each stage's row in the summary table.
+fn outcomes(out: &str) -> Vec<String> {
+    ["r", "r_adapt", "d", "b"]
+        .iter()
+        .map(|stage| {
+            let line = out
+                .lines()
+                .find(|l| l.split_whitespace().next() == Some(stage))
+                .unwrap_or_else(|| panic!("{stage} in {out}"));
+            line.split_whitespace().nth(1).unwrap().to_string()
+        })
+        .collect()
+}
+
+/// The digest of a stage's final weights, as its state.json records it.
+fn final_weights(checkpoints: &Path, stage: &str) -> String {
+    let fold = checkpoints.join("zara01");
+    let dir = std::fs::read_dir(&fold)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| {
+            p.file_name()
+                .unwrap()
+                .to_str()
+                .unwrap()
+                .starts_with(&format!("{stage}-"))
+        })
+        .unwrap();
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("state.json")).unwrap()).unwrap();
+    let digests = state["weights_sha256"].as_array().unwrap();
+    assert_eq!(digests.len() as u64, state["epochs_done"].as_u64().unwrap());
+    digests.last().unwrap().as_str().unwrap().to_string()
+}
+
+#[test]
+fn train_caches_retrains_downstream_and_repeats_its_weights() {
+    let tmp = tempfile::tempdir().unwrap();
+    let tables = copy_tables(tmp.path());
+    let ck = tmp.path().join("ck");
+    assert_eq!(outcomes(&train(&tables, &ck, &[])), ["trained"; 4]);
+    assert_eq!(
+        outcomes(&train(&tables, &ck, &[])),
+        ["cached"; 4],
+        "a second run trains nothing"
+    );
+
+    // Same seed, same weights, in another checkpoint folder.
+    let ck2 = tmp.path().join("ck2");
+    train(&tables, &ck2, &[]);
+    for stage in ["r", "r_adapt", "d", "b"] {
+        assert!(
+            final_weights(&ck, stage) == final_weights(&ck2, stage),
+            "{stage} weights differ between runs"
+        );
+    }
+
+    // The test scene's frames feed only R's adaptation.
+    let frames = tables.join("zara01.frames.arrow");
+    let mut rows = rdb_core::tables::read_frames(&frames).unwrap();
+    rows[0].image[0] ^= 0xff;
+    rdb_core::tables::write_frames(&frames, "zara01", &rows).unwrap();
+    assert_eq!(
+        outcomes(&train(&tables, &ck, &[])),
+        ["cached", "trained", "cached", "cached"]
+    );
+
+    // A training scene's agents feed D and B.
+    let agents = tables.join("hotel.agents.arrow");
+    let mut rows = rdb_core::tables::read_agents(&agents).unwrap();
+    rows.pop();
+    rdb_core::tables::write_agents(&agents, "hotel", &rows).unwrap();
+    assert_eq!(
+        outcomes(&train(&tables, &ck, &[])),
+        ["cached", "cached", "trained", "trained"]
+    );
+
+    // --force retrains from the named stage on.
+    assert_eq!(
+        outcomes(&train(&tables, &ck, &["--force", "d"])),
+        ["cached", "cached", "trained", "trained"]
+    );
+}
+
+#[test]
+// Every path kills and waits for the child; clippy cannot see through the loop.
+#[allow(clippy::zombie_processes)]
+fn a_killed_run_resumes_to_the_same_weights() {
+    let (_, tables, config) = fixture();
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let longer = ["--set", "d.epochs=12"];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_rdb"))
+        .args([
+            "train",
+            "--fold",
+            "zara01",
+            "--config",
+            s(config),
+            "--tables",
+            s(tables),
+            "--checkpoints",
+            s(&ck),
+        ])
+        .args(longer)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it with SIGKILL once D has finished an epoch but not all of them.
+    let start = Instant::now();
+    let killed_at = loop {
+        let done = std::fs::read_dir(ck.join("zara01"))
+            .ok()
+            .and_then(|entries| {
+                entries
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .find(|p| {
+                        p.file_name()
+                            .is_some_and(|n| n.to_string_lossy().starts_with("d-"))
+                    })
+                    .and_then(|d| std::fs::read_to_string(d.join("state.json")).ok())
+                    .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+                    .and_then(|v| v["epochs_done"].as_u64())
+            });
+        if let Some(n) = done.filter(|n| *n >= 1) {
+            child.kill().unwrap();
+            child.wait().unwrap();
+            break n;
+        }
+        if start.elapsed() > Duration::from_secs(300) {
+            child.kill().unwrap();
+            child.wait().unwrap();
+            panic!("D never finished an epoch");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(killed_at < 12, "the run was killed mid-stage");
+    let out = train(tables, &ck, &longer);
+    let o = outcomes(&out);
+    assert_eq!(
+        (o[0].as_str(), o[1].as_str(), o[3].as_str()),
+        ("cached", "cached", "trained"),
+        "{out}"
+    );
+    assert!(out.contains("resumed at epoch"), "{out}");
+
+    let reference = tmp.path().join("reference");
+    train(tables, &reference, &longer);
+    assert!(
+        final_weights(&ck, "d") == final_weights(&reference, "d"),
+        "resumed D differs from an uninterrupted one"
+    );
+    assert!(final_weights(&ck, "b") == final_weights(&reference, "b"));
+}
+
+#[test]
+fn a_non_finite_loss_names_stage_epoch_and_batch_and_keeps_checkpoints() {
+    let (_, tables, config) = fixture();
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let err = fails(&[
+        "train",
+        "--fold",
+        "zara01",
+        "--config",
+        s(config),
+        "--tables",
+        s(tables),
+        "--checkpoints",
+        s(&ck),
+        "--set",
+        "d.lr=1e30",
+    ]);
+    assert!(
+        err.contains("stage d: loss is") && err.contains("at epoch 1, batch"),
+        "{err}"
+    );
+    let fold = ck.join("zara01");
+    let dirs: Vec<String> = std::fs::read_dir(&fold)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    let r = dirs.iter().find(|d| d.starts_with("r-")).unwrap();
+    assert!(
+        fold.join(r).join("state.json").exists(),
+        "R's checkpoint is intact"
+    );
+    let d = dirs.iter().find(|d| d.starts_with("d-")).unwrap();
+    assert!(
+        !fold.join(d).join("state.json").exists(),
+        "no epoch of D was recorded"
+    );
+    let err = fails(&[
+        "train",
+        "--fold",
+        "nowhere",
+        "--config",
+        s(config),
+        "--tables",
+        s(tables),
+        "--checkpoints",
+        s(&ck),
+    ]);
+    assert!(err.contains("fold \"nowhere\""), "{err}");
+}
