@@ -24,6 +24,14 @@ ingest-scene dir name:
     {{rdb}} ingest --scene-dir {{dir}} --name {{name}}
     {{rdb}} frames recordings/mcap/{{name}}.mcap
 
+# Train one leave-one-out fold: R, R adapted to the test scene, D, then B (cached in checkpoints/).
+train fold="zara01" *args="":
+    {{rdb}} train --fold {{fold}} {{args}}
+
+# Train every leave-one-out fold.
+train-all *args="":
+    {{rdb}} train --fold all {{args}}
+
 # Benchmark ingest and frames steps, with OpenCV's CLAHE beside ours.
 bench:
     {{rdb}} bench ingest

@@ -11,6 +11,16 @@ use rdb_models::{AgentLstmConfig, InfoVae, InfoVaeConfig, MdnRnnConfig, cpu_devi
 
 const LN_10: f64 = std::f64::consts::LN_10;
 
+/// The backend's seed is global: tests that seed it and draw from it take
+/// turns, so that each sees the stream its seed gives.
+static SEEDED: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn seeded(device: &Device, seed: u64) -> std::sync::MutexGuard<'static, ()> {
+    let guard = SEEDED.lock().unwrap_or_else(|e| e.into_inner());
+    device.seed(seed);
+    guard
+}
+
 /// Frames of flat colours with a bright square: easy to memorise.
 fn frames(device: &Device) -> Tensor<4> {
     let mut data = vec![0f32; 4 * 3 * 64 * 64];
@@ -29,7 +39,7 @@ fn frames(device: &Device) -> Tensor<4> {
 #[test]
 fn r_overfits_four_frames() {
     let device = cpu_device().autodiff();
-    device.seed(1);
+    let _turn = seeded(&device, 1);
     let mut r = InfoVaeConfig::new().with_latent(16).init(&device);
     let mut optim = AdamConfig::new().init();
     let x = frames(&device);
@@ -53,7 +63,7 @@ fn r_overfits_four_frames() {
 #[test]
 fn d_overfits_one_sequence() {
     let device = cpu_device().autodiff();
-    device.seed(2);
+    let _turn = seeded(&device, 2);
     let config = MdnRnnConfig::new()
         .with_latent(6)
         .with_hidden(32)
@@ -83,7 +93,7 @@ fn d_overfits_one_sequence() {
 #[test]
 fn b_overfits_three_agents() {
     let device = cpu_device().autodiff();
-    device.seed(3);
+    let _turn = seeded(&device, 3);
     let mut b = AgentLstmConfig::new(4).init(&device);
     let mut optim = AdamConfig::new().init();
     let path = Tensor::<3>::random([3, 9, 2], Distribution::Uniform(0.0, 1.0), &device);
@@ -106,7 +116,7 @@ fn b_overfits_three_agents() {
 #[test]
 fn saved_modules_load_back_to_identical_outputs() {
     let device = cpu_device();
-    device.seed(4);
+    let _turn = seeded(&device, 4);
     let dir = tempfile::tempdir().unwrap();
     let x = frames(&device);
     let r: InfoVae = InfoVaeConfig::new().with_latent(8).init(&device);

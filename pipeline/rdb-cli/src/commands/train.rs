@@ -10,7 +10,7 @@ use crate::progress::{bar, print_table};
 /// Train one fold: R, R adapted to the test scene, D, then B.
 #[derive(Debug, clap::Args)]
 pub(crate) struct TrainCommand {
-    /// The test scene of the leave-one-out fold.
+    /// The test scene of the leave-one-out fold, or `all` for every fold.
     #[arg(long, default_value = "zara01")]
     fold: String,
     /// A TOML file overriding the default config.
@@ -80,50 +80,61 @@ impl TrainCommand {
             tables: self.tables.clone(),
             checkpoints: self.checkpoints.clone(),
         };
-        let started = std::time::Instant::now();
-        let bars = Bars {
-            current: Mutex::new(None),
+        let folds: Vec<String> = if self.fold == "all" {
+            config.scenes.clone()
+        } else {
+            vec![self.fold.clone()]
         };
-        let report =
-            rdb_train::train_fold(&self.fold, &config, &paths, self.force.as_deref(), &bars)
-                .with_context(|| format!("training fold {}", self.fold))?;
-        let rows: Vec<Vec<String>> = report
-            .stages
-            .iter()
-            .map(|s| {
-                vec![
-                    s.stage.clone(),
-                    match s.outcome {
-                        Outcome::Cached => "cached".to_string(),
-                        Outcome::Resumed { from_epoch } => {
-                            format!("resumed at epoch {}", from_epoch + 1)
-                        }
-                        Outcome::Trained => "trained".to_string(),
-                    },
-                    s.epochs.to_string(),
-                    format!("{:.4}", s.final_loss),
-                    format!("{:.1}", s.seconds),
-                    s.dir.display().to_string(),
-                ]
-            })
-            .collect();
-        print_table(
-            &[
-                "stage",
-                "outcome",
-                "epochs",
-                "final loss",
-                "seconds",
-                "checkpoint",
-            ],
-            &rows,
-        );
-        println!(
-            "fold {} in {:.1} s on the {} backend",
-            report.fold,
-            started.elapsed().as_secs_f64(),
-            rdb_models::BACKEND
-        );
+        for fold in folds {
+            let started = std::time::Instant::now();
+            let bars = Bars {
+                current: Mutex::new(None),
+            };
+            let report =
+                rdb_train::train_fold(&fold, &config, &paths, self.force.as_deref(), &bars)
+                    .with_context(|| format!("training fold {fold}"))?;
+            print_report(&report);
+            println!(
+                "fold {} in {:.1} s on the {} backend",
+                report.fold,
+                started.elapsed().as_secs_f64(),
+                rdb_models::BACKEND
+            );
+        }
         Ok(())
     }
+}
+
+fn print_report(report: &rdb_train::FoldReport) {
+    let rows: Vec<Vec<String>> = report
+        .stages
+        .iter()
+        .map(|s| {
+            vec![
+                s.stage.clone(),
+                match s.outcome {
+                    Outcome::Cached => "cached".to_string(),
+                    Outcome::Resumed { from_epoch } => {
+                        format!("resumed at epoch {}", from_epoch + 1)
+                    }
+                    Outcome::Trained => "trained".to_string(),
+                },
+                s.epochs.to_string(),
+                format!("{:.4}", s.final_loss),
+                format!("{:.1}", s.seconds),
+                s.dir.display().to_string(),
+            ]
+        })
+        .collect();
+    print_table(
+        &[
+            "stage",
+            "outcome",
+            "epochs",
+            "final loss",
+            "seconds",
+            "checkpoint",
+        ],
+        &rows,
+    );
 }
