@@ -81,7 +81,8 @@ fn copy_tables(to: &Path) -> PathBuf {
     dst
 }
 
-fn train(tables: &Path, checkpoints: &Path, extra: &[&str]) -> String {
+/// `rdb train` on the fixture's tiny config, fold zara01.
+fn train_args<'a>(tables: &'a Path, checkpoints: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
     let (_, _, config) = fixture();
     let mut args = vec![
         "train",
@@ -95,7 +96,11 @@ fn train(tables: &Path, checkpoints: &Path, extra: &[&str]) -> String {
         s(checkpoints),
     ];
     args.extend_from_slice(extra);
-    ok(&args)
+    args
+}
+
+fn train(tables: &Path, checkpoints: &Path, extra: &[&str]) -> String {
+    ok(&train_args(tables, checkpoints, extra))
 }
 
 /// The outcome column of each stage's row in the summary table.
@@ -186,23 +191,12 @@ fn train_caches_retrains_downstream_and_repeats_its_weights() {
 // Every path kills and waits for the child; clippy cannot see through the loop.
 #[allow(clippy::zombie_processes)]
 fn a_killed_run_resumes_to_the_same_weights() {
-    let (_, tables, config) = fixture();
+    let (_, tables, _) = fixture();
     let tmp = tempfile::tempdir().unwrap();
     let ck = tmp.path().join("ck");
     let longer = ["--set", "d.epochs=12"];
     let mut child = Command::new(env!("CARGO_BIN_EXE_rdb"))
-        .args([
-            "train",
-            "--fold",
-            "zara01",
-            "--config",
-            s(config),
-            "--tables",
-            s(tables),
-            "--checkpoints",
-            s(&ck),
-        ])
-        .args(longer)
+        .args(train_args(tables, &ck, &longer))
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
@@ -259,19 +253,7 @@ fn a_non_finite_loss_names_stage_epoch_and_batch_and_keeps_checkpoints() {
     let (_, tables, config) = fixture();
     let tmp = tempfile::tempdir().unwrap();
     let ck = tmp.path().join("ck");
-    let err = fails(&[
-        "train",
-        "--fold",
-        "zara01",
-        "--config",
-        s(config),
-        "--tables",
-        s(tables),
-        "--checkpoints",
-        s(&ck),
-        "--set",
-        "d.lr=1e30",
-    ]);
+    let err = fails(&train_args(tables, &ck, &["--set", "d.lr=1e30"]));
     assert!(
         err.contains("stage d: loss is") && err.contains("at epoch 1, batch"),
         "{err}"

@@ -62,6 +62,31 @@ pub(crate) struct Run<'a> {
     pub(crate) seed: u64,
 }
 
+/// One epoch of any stage: reseed from (seed, stage, epoch), shuffle the
+/// `n` samples, and take one optimiser step per batch on `loss(model, batch)`.
+fn epoch<M: Module>(
+    ctx: &Run,
+    optim: &OptimConfig,
+    mut m: M,
+    o: &mut ModuleOptimizer,
+    e: usize,
+    n: usize,
+    loss: impl Fn(&M, &[usize]) -> Result<Tensor<1>>,
+) -> Result<(M, f64)> {
+    let s = epoch_seed(ctx.seed, ctx.stage.name, e);
+    ctx.device.seed(s);
+    let mut sum = 0.0;
+    for (b, chunk) in shuffled(n, s).chunks(optim.batch.max(1)).enumerate() {
+        let l = loss(&m, chunk)?;
+        let v = finite(ctx.stage.name, e, b, &l)?;
+        sum += v;
+        ctx.stage.reporter.batch_done(ctx.stage.name, e, v);
+        let grads = GradientsParams::from_grads(l.backward(), &m);
+        m = o.step(optim.lr, m, grads);
+    }
+    Ok((m, sum / batches(n, optim.batch) as f64))
+}
+
 /// Trains (or adapts) R on `images`, starting from `model`.
 pub(crate) fn fit_r(
     ctx: &Run,
@@ -69,45 +94,29 @@ pub(crate) fn fit_r(
     model: InfoVae,
     images: &[&[u8]],
 ) -> Result<(InfoVae, StageReport)> {
-    let Run {
-        stage,
-        force,
-        device,
-        seed,
-    } = *ctx;
     let latent = model.latent();
+    let device = ctx.device;
     run(
-        stage,
-        force,
+        ctx.stage,
+        ctx.force,
         model,
         AdamConfig::new().init(),
-        |mut m, o: &mut ModuleOptimizer, e| {
-            let s = epoch_seed(seed, stage.name, e);
-            device.seed(s);
-            let mut sum = 0.0;
-            let order = shuffled(images.len(), s);
-            for (b, chunk) in order.chunks(optim.batch.max(1)).enumerate() {
+        |m, o, e| {
+            epoch(ctx, optim, m, o, e, images.len(), |m, chunk| {
                 let batch: Vec<&[u8]> = chunk.iter().map(|&i| images[i]).collect();
                 let x = data::frames_tensor(&batch, device);
-                let noise = Tensor::<2>::random(
-                    [batch.len(), latent],
-                    Distribution::Normal(0.0, 1.0),
-                    device,
-                );
-                let prior = Tensor::<2>::random(
-                    [batch.len(), latent],
-                    Distribution::Normal(0.0, 1.0),
-                    device,
-                );
+                let normal = || {
+                    Tensor::<2>::random(
+                        [batch.len(), latent],
+                        Distribution::Normal(0.0, 1.0),
+                        device,
+                    )
+                };
+                // The prior samples are drawn apart from the reparameterisation noise.
+                let (noise, prior) = (normal(), normal());
                 let out = m.forward(x.clone(), noise);
-                let (loss, _, _) = m.loss(x, &out, prior);
-                let v = finite(stage.name, e, b, &loss)?;
-                sum += v;
-                stage.reporter.batch_done(stage.name, e, v);
-                let grads = GradientsParams::from_grads(loss.backward(), &m);
-                m = o.step(optim.lr, m, grads);
-            }
-            Ok((m, sum / batches(images.len(), optim.batch) as f64))
+                Ok(m.loss(x, &out, prior).0)
+            })
         },
     )
 }
@@ -181,44 +190,22 @@ pub(crate) fn fit_d(
     model: MdnRnn,
     d: &DData,
 ) -> Result<(MdnRnn, StageReport)> {
-    let Run {
-        stage,
-        force,
-        device,
-        seed,
-    } = *ctx;
     let windows = data::windows(d.scenes, d.seq_len + 1);
     let t = d.seq_len;
-    run(
-        stage,
-        force,
-        model,
-        optimizer.init(),
-        |mut m, o: &mut ModuleOptimizer, e| {
-            if windows.is_empty() {
-                return Err(Error::Data(format!(
-                    "no window of {} frames in the training scenes",
-                    t + 1
-                )));
-            }
-            let s = epoch_seed(seed, stage.name, e);
-            device.seed(s);
-            let order = shuffled(windows.len(), s);
-            let mut sum = 0.0;
-            for (b, chunk) in order.chunks(optim.batch.max(1)).enumerate() {
-                let batch: Vec<Window> = chunk.iter().map(|&i| windows[i]).collect();
-                let (z, agents) = d_batch(&batch, d.scenes, d.latents, t + 1, d.max_agents, device);
-                let (out, _, _) = m.forward(z.clone().narrow(1, 0, t), agents, None);
-                let loss = m.loss(&out, z.narrow(1, 1, t));
-                let v = finite(stage.name, e, b, &loss)?;
-                sum += v;
-                stage.reporter.batch_done(stage.name, e, v);
-                let grads = GradientsParams::from_grads(loss.backward(), &m);
-                m = o.step(optim.lr, m, grads);
-            }
-            Ok((m, sum / batches(windows.len(), optim.batch) as f64))
-        },
-    )
+    run(ctx.stage, ctx.force, model, optimizer.init(), |m, o, e| {
+        if windows.is_empty() {
+            return Err(Error::Data(format!(
+                "no window of {} frames in the training scenes",
+                t + 1
+            )));
+        }
+        epoch(ctx, optim, m, o, e, windows.len(), |m, chunk| {
+            let batch: Vec<Window> = chunk.iter().map(|&i| windows[i]).collect();
+            let (z, agents) = d_batch(&batch, d.scenes, d.latents, t + 1, d.max_agents, ctx.device);
+            let (out, _, _) = m.forward(z.clone().narrow(1, 0, t), agents, None);
+            Ok(m.loss(&out, z.narrow(1, 1, t)))
+        })
+    })
 }
 
 /// One window of B's data: the scene vector per step and the agents' tracks.
@@ -278,66 +265,45 @@ pub(crate) fn fit_b(
     windows: &[BWindow],
     seq_len: usize,
 ) -> Result<(AgentLstm, StageReport)> {
-    let Run {
-        stage,
-        force,
-        device,
-        seed,
-    } = *ctx;
     let t = seq_len;
-    let usable: Vec<usize> = (0..windows.len())
-        .filter(|&i| !windows[i].tracks.positions.is_empty())
+    let usable: Vec<&BWindow> = windows
+        .iter()
+        .filter(|w| !w.tracks.positions.is_empty())
         .collect();
-    run(
-        stage,
-        force,
-        model,
-        optimizer.init(),
-        |mut m, o: &mut ModuleOptimizer, e| {
-            if usable.is_empty() {
-                return Err(Error::Data("no agents in the training windows".to_string()));
-            }
-            let s = epoch_seed(seed, stage.name, e);
-            device.seed(s);
-            let order = shuffled(usable.len(), s);
-            let mut sum = 0.0;
-            for (b, chunk) in order.chunks(optim.batch.max(1)).enumerate() {
-                let (mut pos, mut next, mut mask, mut scene) =
-                    (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-                let mut n = 0;
-                let mut width = 0;
-                for &k in chunk {
-                    let w = &windows[usable[k]];
-                    width = w.scene.len() / t;
-                    for (p, present) in w.tracks.positions.iter().zip(&w.tracks.present) {
-                        for step in 0..t {
-                            pos.extend_from_slice(&p[step]);
-                            next.extend_from_slice(&p[step + 1]);
-                            mask.push(if present[step] && present[step + 1] {
-                                1.0f32
-                            } else {
-                                0.0
-                            });
-                        }
-                        scene.extend_from_slice(&w.scene);
-                        n += 1;
+    run(ctx.stage, ctx.force, model, optimizer.init(), |m, o, e| {
+        if usable.is_empty() {
+            return Err(Error::Data("no agents in the training windows".to_string()));
+        }
+        epoch(ctx, optim, m, o, e, usable.len(), |m, chunk| {
+            let (mut pos, mut next, mut mask, mut scene) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            let (mut n, mut width) = (0, 0);
+            for &k in chunk {
+                let w = usable[k];
+                width = w.scene.len() / t;
+                for (p, present) in w.tracks.positions.iter().zip(&w.tracks.present) {
+                    for step in 0..t {
+                        pos.extend_from_slice(&p[step]);
+                        next.extend_from_slice(&p[step + 1]);
+                        mask.push(if present[step] && present[step + 1] {
+                            1.0f32
+                        } else {
+                            0.0
+                        });
                     }
+                    // Every agent of a window reads the same scene vector.
+                    scene.extend_from_slice(&w.scene);
+                    n += 1;
                 }
-                let tensor = |v: Vec<f32>, d: usize| {
-                    Tensor::<3>::from_data(TensorData::new(v, [n, t, d]), device)
-                };
-                let scene = (width > 0).then(|| tensor(scene, width));
-                let (g, _) = m.forward(tensor(pos, 2), scene, None);
-                let loss = m.loss(&g, tensor(next, 2), tensor(mask, 1));
-                let v = finite(stage.name, e, b, &loss)?;
-                sum += v;
-                stage.reporter.batch_done(stage.name, e, v);
-                let grads = GradientsParams::from_grads(loss.backward(), &m);
-                m = o.step(optim.lr, m, grads);
             }
-            Ok((m, sum / batches(usable.len(), optim.batch) as f64))
-        },
-    )
+            let tensor = |v: Vec<f32>, d: usize| {
+                Tensor::<3>::from_data(TensorData::new(v, [n, t, d]), ctx.device)
+            };
+            let scene = (width > 0).then(|| tensor(scene, width));
+            let (g, _) = m.forward(tensor(pos, 2), scene, None);
+            Ok(m.loss(&g, tensor(next, 2), tensor(mask, 1)))
+        })
+    })
 }
 
 /// SHA-256 of a module's weights: every float parameter's values in visit
