@@ -180,6 +180,12 @@ fn train_caches_retrains_downstream_and_repeats_its_weights() {
         ["cached", "cached", "trained", "trained"]
     );
 
+    // D_unsup (conditioned on noise) is another D, and so another B.
+    assert_eq!(
+        outcomes(&train(&tables, &ck, &["--set", "d.condition=noise"])),
+        ["cached", "cached", "trained", "trained"]
+    );
+
     // --force retrains from the named stage on.
     assert_eq!(
         outcomes(&train(&tables, &ck, &["--force", "d"])),

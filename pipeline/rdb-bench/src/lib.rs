@@ -1,5 +1,9 @@
 //! Benchmarks of the pipeline's stages, each returning rows for a printed table.
 
+mod train;
+
+pub use train::{TrainBenchRow, bench_train};
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -66,6 +66,9 @@ pub struct DConfig {
     pub mixtures: usize,
     /// Agents embedding size.
     pub agent_embedding: usize,
+    /// What D is conditioned on: `agents` (D) or `noise` of the same shape
+    /// (`D_unsup`, trainable from images alone).
+    pub condition: String,
     /// Gradient clipping by value.
     pub clip: f64,
     /// Optimisation.
@@ -118,6 +121,7 @@ impl Default for TrainConfig {
                 hidden: 768,
                 mixtures: 5,
                 agent_embedding: 100,
+                condition: "agents".to_string(),
                 clip: 1.0,
                 optim: OptimConfig {
                     epochs: 6,
@@ -207,6 +211,12 @@ impl TrainConfig {
         }
         let config: Self = table.try_into().map_err(|e| Error::Config(e.to_string()))?;
         config.b.parsed_inputs()?;
+        if !["agents", "noise"].contains(&config.d.condition.as_str()) {
+            return Err(Error::Config(format!(
+                "d.condition = {:?}: expected agents or noise",
+                config.d.condition
+            )));
+        }
         if !(0.0..=1.0).contains(&config.adapt_fraction) || config.seq_len == 0 {
             return Err(Error::Config(
                 "adapt_fraction must be in [0, 1] and seq_len positive".to_string(),
@@ -257,6 +267,14 @@ mod tests {
         );
         assert!(TrainConfig::load(None, &["r.epoch=2".into()]).is_err());
         assert!(TrainConfig::load(None, &["b.inputs=x".into()]).is_err());
+        assert!(TrainConfig::load(None, &["d.condition=positions".into()]).is_err());
+        assert_eq!(
+            TrainConfig::load(None, &["d.condition=noise".into()])
+                .unwrap()
+                .d
+                .condition,
+            "noise"
+        );
     }
 
     #[test]

@@ -289,6 +289,7 @@ pub fn train_fold(
         latents: &latents,
         seq_len: config.seq_len,
         max_agents: config.max_agents,
+        noise: config.d.condition == "noise",
     };
     let d_config = MdnRnnConfig::new()
         .with_latent(config.r.latent)
@@ -316,6 +317,8 @@ pub fn train_fold(
 
     // B on the training scenes with D frozen.
     let inputs = config.b.parsed_inputs()?;
+    // D_unsup's noise for B's windows is drawn from the run's seed too.
+    stages::seed_init(&plain, config.seed, "b/windows");
     let b_windows = if need_b {
         stages::b_windows(&d_data, &d.valid(), inputs, &plain)?
     } else {

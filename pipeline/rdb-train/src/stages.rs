@@ -141,15 +141,10 @@ pub(crate) fn encode_all(
     Ok(out)
 }
 
-/// The inputs of D for a batch of windows: latents `[b, len, l]` and agents `[b, len - 1, a * 3]`.
-fn d_batch(
-    windows: &[Window],
-    scenes: &[SceneTables],
-    latents: &[Vec<Vec<f32>>],
-    len: usize,
-    max_agents: usize,
-    device: &Device,
-) -> (Tensor<3>, Tensor<3>) {
+/// The inputs of D for a batch of windows: latents `[b, len, l]` and agents
+/// `[b, len - 1, a * 3]`, or standard normal noise of that shape for `D_unsup`.
+fn d_batch(windows: &[Window], d: &DData, len: usize, device: &Device) -> (Tensor<3>, Tensor<3>) {
+    let (scenes, latents, max_agents) = (d.scenes, d.latents, d.max_agents);
     let l = latents[0][0].len();
     let width = max_agents * 3;
     let mut z = Vec::with_capacity(windows.len() * len * l);
@@ -168,9 +163,14 @@ fn d_batch(
         }
     }
     let b = windows.len();
+    let agents = if d.noise {
+        Tensor::random([b, len - 1, width], Distribution::Normal(0.0, 1.0), device)
+    } else {
+        Tensor::from_data(TensorData::new(a, [b, len - 1, width]), device)
+    };
     (
         Tensor::from_data(TensorData::new(z, [b, len, l]), device),
-        Tensor::from_data(TensorData::new(a, [b, len - 1, width]), device),
+        agents,
     )
 }
 
@@ -180,6 +180,8 @@ pub(crate) struct DData<'a> {
     pub(crate) latents: &'a [Vec<Vec<f32>>],
     pub(crate) seq_len: usize,
     pub(crate) max_agents: usize,
+    /// Condition on noise instead of the agents (`D_unsup`).
+    pub(crate) noise: bool,
 }
 
 /// Trains D on windows of `seq_len + 1` frames: each step predicts the next latent.
@@ -201,7 +203,7 @@ pub(crate) fn fit_d(
         }
         epoch(ctx, optim, m, o, e, windows.len(), |m, chunk| {
             let batch: Vec<Window> = chunk.iter().map(|&i| windows[i]).collect();
-            let (z, agents) = d_batch(&batch, d.scenes, d.latents, t + 1, d.max_agents, ctx.device);
+            let (z, agents) = d_batch(&batch, d, t + 1, ctx.device);
             let (out, _, _) = m.forward(z.clone().narrow(1, 0, t), agents, None);
             Ok(m.loss(&out, z.narrow(1, 1, t)))
         })
@@ -227,7 +229,7 @@ pub(crate) fn b_windows(
     let t = d.seq_len;
     let mut out = Vec::with_capacity(windows.len());
     for chunk in windows.chunks(64) {
-        let (z, agents) = d_batch(chunk, d.scenes, d.latents, t + 1, d.max_agents, device);
+        let (z, agents) = d_batch(chunk, d, t + 1, device);
         let z_in = z.narrow(1, 0, t);
         let mut parts = Vec::new();
         if inputs.latent {

@@ -8,6 +8,18 @@ use crate::progress::print_table;
 pub(crate) enum BenchCommand {
     /// Render, decode, resize, CLAHE and table writing, with OpenCV's CLAHE beside ours.
     Ingest(IngestBenchArgs),
+    /// One training step of R, D and B, with PyTorch's beside ours.
+    Train(TrainBenchArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct TrainBenchArgs {
+    /// Steps per measurement (after one warm-up step).
+    #[arg(long, default_value_t = 10)]
+    steps: usize,
+    /// The Python interpreter with torch, for PyTorch's side.
+    #[arg(long, default_value = "python3")]
+    python: String,
 }
 
 #[derive(Debug, clap::Args)]
@@ -27,7 +39,10 @@ pub(crate) struct IngestBenchArgs {
 
 impl BenchCommand {
     pub(crate) fn run(self) -> anyhow::Result<()> {
-        let BenchCommand::Ingest(args) = self;
+        let args = match self {
+            BenchCommand::Ingest(args) => args,
+            BenchCommand::Train(args) => return bench_train(&args),
+        };
         let config = rdb_bench::IngestBenchConfig {
             scene_dir: args.scene_dir,
             frames: args.frames,
@@ -60,4 +75,58 @@ impl BenchCommand {
         print_table(&["step", "frames", "seconds", "frames/s", "note"], &rows);
         Ok(())
     }
+}
+
+fn bench_train(args: &TrainBenchArgs) -> anyhow::Result<()> {
+    let rows = rdb_bench::bench_train(args.steps, &args.python)?;
+    println!(
+        "backend: {}, {} threads; {} steps each after a warm-up",
+        rdb_models::BACKEND,
+        rayon::current_num_threads(),
+        args.steps
+    );
+    let table: Vec<Vec<String>> = rows
+        .iter()
+        .map(|r| {
+            let ours = r.seconds_per_step;
+            let mut row = vec![
+                r.module.clone(),
+                r.batch.to_string(),
+                format!("{:.3}", ours),
+                format!("{:.0}", r.batch as f64 / ours),
+                format!("{:.0}", ours * r.steps_per_epoch as f64),
+                format!("{:.0}", r.peak_rss_mb),
+            ];
+            match &r.torch {
+                Ok((t, rss, version)) => row.extend([
+                    format!("{t:.3}"),
+                    format!("{:.0}", r.batch as f64 / t),
+                    format!("{:.0}", rss),
+                    format!("{:.2}x", ours / t),
+                    format!("torch {version}"),
+                ]),
+                Err(why) => {
+                    row.extend(["-".into(), "-".into(), "-".into(), "-".into(), why.clone()])
+                }
+            }
+            row
+        })
+        .collect();
+    print_table(
+        &[
+            "module",
+            "batch",
+            "s/step",
+            "samples/s",
+            "epoch s (est.)",
+            "peak MB",
+            "torch s/step",
+            "torch samples/s",
+            "torch peak MB",
+            "ours/torch",
+            "note",
+        ],
+        &table,
+    );
+    Ok(())
 }
