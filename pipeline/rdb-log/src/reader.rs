@@ -61,11 +61,6 @@ impl McapRecording {
         })
     }
 
-    /// The file this was read from.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// Every topic, sorted.
     pub fn topics(&self) -> Vec<String> {
         let mut t: Vec<String> = self

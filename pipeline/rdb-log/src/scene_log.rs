@@ -283,11 +283,6 @@ impl SceneLog {
         &self.meta
     }
 
-    /// The underlying recording.
-    pub fn recording(&self) -> &McapRecording {
-        &self.recording
-    }
-
     /// The reference frame attachment (PNG bytes), if any.
     pub fn reference_png(&self) -> Result<Option<Vec<u8>>> {
         self.recording.attachment(topics::REFERENCE_ATTACHMENT)

@@ -130,11 +130,6 @@ impl MdnRnn {
             .exp();
         mu + sigma * normal.mul_scalar(tau.sqrt())
     }
-
-    /// Width of `h_t`.
-    pub fn hidden(&self) -> usize {
-        self.head.weight.dims()[0]
-    }
 }
 
 #[cfg(test)]

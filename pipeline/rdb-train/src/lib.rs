@@ -10,7 +10,7 @@ mod config;
 mod data;
 mod stages;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use burn::optim::AdamConfig;
 use burn::optim::grad_clipping::GradientClippingConfig;
@@ -76,10 +76,6 @@ pub trait Reporter: Sync {
     /// A stage finished (cached, resumed or trained).
     fn stage_done(&self, _report: &StageReport) {}
 }
-
-/// A reporter that reports nothing.
-pub struct Silent;
-impl Reporter for Silent {}
 
 /// The stages in order.
 pub const STAGES: [&str; 4] = ["r", "r_adapt", "d", "b"];
@@ -352,19 +348,6 @@ pub fn train_fold(
         fold: fold.to_string(),
         stages: reports,
     })
-}
-
-/// The final weights of a stage's checkpoint folder.
-pub fn final_weights(report: &StageReport) -> PathBuf {
-    report
-        .dir
-        .join(format!("epoch-{}", report.epochs))
-        .join("model.bpk")
-}
-
-/// Whether `dir` holds a complete checkpoint (every epoch recorded).
-pub fn is_complete(dir: &Path) -> bool {
-    dir.join("state.json").exists()
 }
 
 mod erased {
