@@ -1,21 +1,23 @@
 use burn::prelude::*;
 
-/// The CPU backend this build trains on, by cargo feature.
-#[cfg(feature = "flex")]
-pub const BACKEND: &str = "flex";
-/// The CPU backend this build trains on, by cargo feature.
-#[cfg(all(feature = "ndarray", not(feature = "flex")))]
+/// The CPU backend this build trains on, by cargo feature: flex by default,
+/// ndarray when the `ndarray` feature is on (for comparing the two).
+#[cfg(feature = "ndarray")]
 pub const BACKEND: &str = "ndarray";
+/// The CPU backend this build trains on, by cargo feature: flex by default,
+/// ndarray when the `ndarray` feature is on (for comparing the two).
+#[cfg(all(feature = "flex", not(feature = "ndarray")))]
+pub const BACKEND: &str = "flex";
 
-/// The CPU device of [`BACKEND`]: flex unless only the `ndarray` feature is on.
+/// The CPU device of [`BACKEND`].
 pub fn cpu_device() -> Device {
-    #[cfg(feature = "flex")]
-    {
-        Device::flex()
-    }
-    #[cfg(all(feature = "ndarray", not(feature = "flex")))]
+    #[cfg(feature = "ndarray")]
     {
         #[allow(deprecated)]
         Device::ndarray()
+    }
+    #[cfg(all(feature = "flex", not(feature = "ndarray")))]
+    {
+        Device::flex()
     }
 }
