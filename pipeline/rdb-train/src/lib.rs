@@ -262,13 +262,8 @@ pub fn train_fold(
         ]
         .concat(),
     );
-    let b_stage = stage(
-        3,
-        b_key,
-        config.b.optim.epochs,
-        stages::batches(d_windows, config.b.optim.batch),
-        b_section,
-    );
+    // Its batch count is known once its windows are (below); only the progress bar reads it.
+    let mut b_stage = stage(3, b_key, config.b.optim.epochs, 0, b_section);
     let need_b = !cache::will_reuse(&b_stage, forced(3));
     let need_latents = need_b || !cache::will_reuse(&d_stage, forced(2));
     let r_valid = r.valid();
@@ -320,6 +315,8 @@ pub fn train_fold(
     } else {
         Vec::new()
     };
+    let b_trained_windows = b_windows.iter().filter(|w| w.has_agents()).count();
+    b_stage.batches = stages::batches(b_trained_windows, config.b.optim.batch);
     let scene_width = if inputs.latent { config.r.latent } else { 0 }
         + if inputs.hidden { config.d.hidden } else { 0 };
     stages::seed_init(&device, config.seed, STAGES[3]);

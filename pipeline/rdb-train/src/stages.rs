@@ -217,6 +217,13 @@ pub(crate) struct BWindow {
     tracks: data::AgentTracks,
 }
 
+impl BWindow {
+    /// Whether any agent appears in the window: the windows B trains on.
+    pub(crate) fn has_agents(&self) -> bool {
+        !self.tracks.positions.is_empty()
+    }
+}
+
 /// Precomputes B's windows: `[l_t, h_t]` from frozen R latents and D (run
 /// from a zero state at each window's start, as the authors do).
 pub(crate) fn b_windows(
@@ -268,10 +275,7 @@ pub(crate) fn fit_b(
     seq_len: usize,
 ) -> Result<(AgentLstm, StageReport)> {
     let t = seq_len;
-    let usable: Vec<&BWindow> = windows
-        .iter()
-        .filter(|w| !w.tracks.positions.is_empty())
-        .collect();
+    let usable: Vec<&BWindow> = windows.iter().filter(|w| w.has_agents()).collect();
     run(ctx.stage, ctx.force, model, optimizer.init(), |m, o, e| {
         if usable.is_empty() {
             return Err(Error::Data("no agents in the training windows".to_string()));

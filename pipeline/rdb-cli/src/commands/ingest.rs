@@ -82,7 +82,6 @@ impl IngestCommand {
         };
         let progress = bar(jobs.len(), "ingest");
         let started = std::time::Instant::now();
-        // Largest scenes first, so the two cores finish together.
         let results: Vec<anyhow::Result<IngestSummary>> = jobs
             .par_iter()
             .map(|job| {
