@@ -496,6 +496,7 @@ fn robot_fold_trains_and_reports_under_the_robot_protocol() {
         "b_lstm",
         "const_vel",
         "linear",
+        "still",
     ] {
         let score = &m["robot"]["robot_acw"][model]["32"];
         assert!(

@@ -18,6 +18,12 @@ pub fn constant_velocity(agent: &AgentWindow, steps: usize) -> Forecast {
     )
 }
 
+/// Standing still at the last observed position: the floor a predictor of a
+/// task with long pauses (the gripper hovering over each gear) must beat.
+pub fn stand_still(agent: &AgentWindow, steps: usize) -> Forecast {
+    Forecast::point(vec![agent.last_observed(); steps])
+}
+
 /// A least-squares line through the observed positions against time,
 /// extrapolated; fewer than two observed points stand still.
 pub fn linear_fit(agent: &AgentWindow, steps: usize) -> Forecast {
@@ -29,8 +35,7 @@ pub fn linear_fit(agent: &AgentWindow, steps: usize) -> Forecast {
         .collect();
     let last_t = (agent.observed.len() - 1) as f64;
     if points.len() < 2 {
-        let p = agent.last_observed();
-        return Forecast::point(vec![p; steps]);
+        return stand_still(agent, steps);
     }
     let n = points.len() as f64;
     let t_mean = points.iter().map(|(t, _)| t).sum::<f64>() / n;
@@ -75,6 +80,12 @@ mod tests {
         assert_eq!(constant_velocity(&a, 2).mean, vec![[5.0, 2.0], [7.0, 3.0]]);
         let alone = agent(vec![None, None, Some([3.0, 1.0])]);
         assert_eq!(constant_velocity(&alone, 1).mean, vec![[3.0, 1.0]]);
+    }
+
+    #[test]
+    fn stand_still_repeats_the_last_seen_position() {
+        let a = agent(vec![Some([0.0, 0.0]), Some([2.0, 1.0]), None]);
+        assert_eq!(stand_still(&a, 2).mean, vec![[2.0, 1.0], [2.0, 1.0]]);
     }
 
     #[test]

@@ -20,7 +20,7 @@ mod baselines;
 mod metrics;
 mod windows;
 
-pub use baselines::{constant_velocity, linear_fit};
+pub use baselines::{constant_velocity, linear_fit, stand_still};
 pub use metrics::{Accumulator, Gaussian, Pick, Score, add_step_errors, score_into};
 pub use windows::{AgentWindow, Tracks, Window, windows};
 

@@ -491,7 +491,7 @@ fn fold_sections(
             "Robot task (normalised pixels, observe 12, predict 32)".to_string(),
         ));
         doc.push(Block::Para(format!(
-            "Trained on the four clockwise gear configurations, tested on the anticlockwise one (`rdb train --task robot --fold robot_acw`). ADE / FDE over every 44-frame window, means over windows; `{best}` is the best of {samples} rollouts. The paper reports ADE only."
+            "Trained on the four clockwise gear configurations, tested on the anticlockwise one (`rdb train --task robot --fold robot_acw`). ADE / FDE over every 44-frame window, means over windows; `{best}` is the best of {samples} rollouts; `still` holds the last observed position (the gripper hovers over every gear, so standing still is a floor to beat). The paper reports ADE only."
         )));
         let test_scenes: Vec<&String> = robot.keys().filter(|k| *k != "average").collect();
         let mut header = vec!["model".to_string()];
@@ -506,6 +506,7 @@ fn fold_sections(
             format!("b_lstm{best}"),
             "const_vel".to_string(),
             "linear".to_string(),
+            "still".to_string(),
         ]
         .iter()
         .map(|model| {

@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use rayon::prelude::*;
-use rdb_eval::{Accumulator, Forecast, Pick, Protocol, Window};
+use rdb_eval::{Accumulator, AgentWindow, Forecast, Pick, Protocol, Window};
 use rdb_train::{BInputs, TrainConfig, TrainPaths, TrainedFold};
 
 pub use document::write_documents;
@@ -97,6 +97,8 @@ enum Model {
     ConstVel,
     /// Least-squares line.
     Linear,
+    /// The last observed position, held.
+    Still,
 }
 
 impl Model {
@@ -110,6 +112,7 @@ impl Model {
             },
             Self::ConstVel => "const_vel",
             Self::Linear => "linear",
+            Self::Still => "still",
         }
     }
 
@@ -159,24 +162,19 @@ fn forecasts(
     temperature: f64,
     reporter: &dyn Reporter,
 ) -> Result<Vec<Vec<Forecast>>> {
-    let device = rdb_models::cpu_device();
-    let learned = match model {
-        Model::Learned(inputs) => Some(
-            trained
+    let with_agents = windows.iter().filter(|w| !w.agents.is_empty()).count();
+    reporter.predict_started(&scene.name, model.name(), with_agents);
+    let out = match model {
+        Model::Learned(inputs) => {
+            let b = trained
                 .b
                 .iter()
                 .find(|(i, _)| *i == inputs)
                 .map(|(_, b)| b)
                 .ok_or_else(|| {
                     Error::Model(format!("no B trained with inputs {}", inputs.label()))
-                })?,
-        ),
-        _ => None,
-    };
-    let with_agents = windows.iter().filter(|w| !w.agents.is_empty()).count();
-    reporter.predict_started(&scene.name, model.name(), with_agents);
-    let out = match (model, learned) {
-        (Model::Learned(inputs), Some(b)) => {
+                })?;
+            let device = rdb_models::cpu_device();
             let p = Predictor {
                 d: &trained.d,
                 b,
@@ -189,27 +187,23 @@ fn forecasts(
             };
             learned_forecasts(scene, windows, &p, config.seed, model.name(), reporter)?
         }
-        (Model::ConstVel, _) => windows
-            .iter()
-            .map(|w| {
-                w.agents
-                    .iter()
-                    .map(|a| rdb_eval::constant_velocity(a, w.steps))
-                    .collect()
-            })
-            .collect(),
-        _ => windows
-            .iter()
-            .map(|w| {
-                w.agents
-                    .iter()
-                    .map(|a| rdb_eval::linear_fit(a, w.steps))
-                    .collect()
-            })
-            .collect(),
+        Model::ConstVel => baseline_forecasts(windows, rdb_eval::constant_velocity),
+        Model::Linear => baseline_forecasts(windows, rdb_eval::linear_fit),
+        Model::Still => baseline_forecasts(windows, rdb_eval::stand_still),
     };
     reporter.predict_done();
     Ok(out)
+}
+
+/// A deterministic baseline's forecast of every agent of every window.
+fn baseline_forecasts(
+    windows: &[Window],
+    baseline: fn(&AgentWindow, usize) -> Forecast,
+) -> Vec<Vec<Forecast>> {
+    windows
+        .iter()
+        .map(|w| w.agents.iter().map(|a| baseline(a, w.steps)).collect())
+        .collect()
 }
 
 /// Predicts every window of `scene` with one learned predictor, batches of
@@ -339,7 +333,7 @@ pub fn report_fold(
         Ok(rdb_train::encode_all(&models.r, images, &device)?)
     };
     let mut list: Vec<Model> = models.b.iter().map(|(i, _)| Model::Learned(*i)).collect();
-    list.extend([Model::ConstVel, Model::Linear]);
+    list.extend([Model::ConstVel, Model::Linear, Model::Still]);
 
     let mut results = FoldResults::new(fold, config);
     let mut predict_seconds = 0.0;
