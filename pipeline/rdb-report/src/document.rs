@@ -445,13 +445,13 @@ fn fold_sections(
     // Calibration.
     doc.push(Block::Heading(
         2,
-        "Calibration (12 steps, average over the folds present)".to_string(),
+        "Calibration (average over the folds present: 12 steps, robot 32)".to_string(),
     ));
     doc.push(Block::Para(format!(
         "Negative log-likelihood of the true positions (nats, in each protocol's units) and the share inside the predicted 1-sigma and 2-sigma ellipses; a calibrated Gaussian puts 39.3 % and 86.5 % there. `@mean` uses B's own Gaussians along the single prediction; the plain and `{best}` rows use, per step, the Gaussian matching the {samples} samples' spread."
     )));
     let mut rows = Vec::new();
-    for protocol in ["paper", "benchmark"] {
+    for (protocol, horizon) in [("paper", 12), ("benchmark", 12), ("robot", 32)] {
         for model in [
             "rdb",
             "rdb@mean",
@@ -460,7 +460,7 @@ fn fold_sections(
             "b_s_l@mean",
             "b_s_h@mean",
         ] {
-            if let Some(sc) = get(m, protocol, "average", model, 12) {
+            if let Some(sc) = get(m, protocol, "average", model, horizon) {
                 rows.push(vec![
                     protocol.to_string(),
                     model.to_string(),
