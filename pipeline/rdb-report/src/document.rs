@@ -6,7 +6,7 @@ use std::path::Path;
 
 use base64::Engine;
 use plotters::prelude::*;
-use rdb_eval::Score;
+use rdb_eval::{Protocol, Score};
 
 use crate::Result;
 use crate::figures::{model_colour, png, s};
@@ -451,7 +451,8 @@ fn fold_sections(
         "Negative log-likelihood of the true positions (nats, in each protocol's units) and the share inside the predicted 1-sigma and 2-sigma ellipses; a calibrated Gaussian puts 39.3 % and 86.5 % there. `@mean` uses B's own Gaussians along the single prediction; the plain and `{best}` rows use, per step, the Gaussian matching the {samples} samples' spread."
     )));
     let mut rows = Vec::new();
-    for (protocol, horizon) in [("paper", 12), ("benchmark", 12), ("robot", 32)] {
+    for protocol in Protocol::ALL {
+        let (horizon, protocol) = (protocol.max_horizon(), protocol.name());
         for model in [
             "rdb",
             "rdb@mean",
