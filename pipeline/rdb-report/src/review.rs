@@ -520,3 +520,30 @@ fn write_frames(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use rdb_eval::Protocol;
+
+    /// The review log's JSON messages name every protocol a report writes,
+    /// so the schemas that describe them must allow each one.
+    #[test]
+    fn schemas_allow_every_protocol() {
+        for (name, schema) in [
+            ("rdb.Prediction", rdb_log::PREDICTION_SCHEMA),
+            ("rdb.Metrics", rdb_log::METRICS_SCHEMA),
+        ] {
+            let schema: serde_json::Value = serde_json::from_str(schema).unwrap();
+            let allowed = &schema["properties"]["protocol"]["enum"];
+            for p in Protocol::ALL {
+                assert!(
+                    allowed
+                        .as_array()
+                        .is_some_and(|a| a.iter().any(|v| v == p.name())),
+                    "{name}: protocol {:?} missing from {allowed}",
+                    p.name()
+                );
+            }
+        }
+    }
+}
