@@ -136,17 +136,20 @@ fn train(tables: &Path, checkpoints: &Path, extra: &[&str]) -> String {
     ok(&train_args(tables, checkpoints, extra))
 }
 
-/// The outcome column of each stage's row in the summary table.
+/// The outcome column of a stage's row in the summary table.
+fn outcome(out: &str, stage: &str) -> String {
+    let line = out
+        .lines()
+        .find(|l| l.split_whitespace().next() == Some(stage))
+        .unwrap_or_else(|| panic!("{stage} in {out}"));
+    line.split_whitespace().nth(1).unwrap().to_string()
+}
+
+/// The outcomes of the four stages every run has.
 fn outcomes(out: &str) -> Vec<String> {
     ["r", "r_adapt", "d", "b"]
         .iter()
-        .map(|stage| {
-            let line = out
-                .lines()
-                .find(|l| l.split_whitespace().next() == Some(stage))
-                .unwrap_or_else(|| panic!("{stage} in {out}"));
-            line.split_whitespace().nth(1).unwrap().to_string()
-        })
+        .map(|stage| outcome(out, stage))
         .collect()
 }
 
@@ -217,6 +220,25 @@ fn train_caches_retrains_downstream_and_repeats_its_weights() {
     assert_eq!(
         outcomes(&train(&tables, &ck, &["--set", "d.condition=noise"])),
         ["cached", "cached", "trained", "trained"]
+    );
+
+    // D adapted to the test scene's images comes after B and retrains
+    // nothing upstream; the test scene's frames retrain it with R's adaptation.
+    let adapt = ["--set", "d.condition=noise", "--set", "d_adapt.epochs=1"];
+    let out = train(&tables, &ck, &adapt);
+    assert_eq!(
+        (outcomes(&out), outcome(&out, "d_adapt")),
+        (vec!["cached".to_string(); 4], "trained".to_string())
+    );
+    let mut rows = rdb_core::tables::read_frames(&frames).unwrap();
+    rows[1].image[0] ^= 0xff;
+    rdb_core::tables::write_frames(&frames, "zara01", &rows).unwrap();
+    let out = train(&tables, &ck, &adapt);
+    assert_eq!(outcomes(&out), ["cached", "trained", "cached", "cached"]);
+    assert_eq!(outcome(&out, "d_adapt"), "trained");
+    assert!(
+        !train(&tables, &ck, &[]).contains("d_adapt"),
+        "no adaptation epochs, no stage"
     );
 
     // --force retrains from the named stage on.

@@ -33,7 +33,7 @@ pub enum Outcome {
 /// What a stage did, for the run's summary.
 #[derive(Debug, Clone)]
 pub struct StageReport {
-    /// Stage name (`r`, `r_adapt`, `d`, `b`).
+    /// Stage name (`r`, `r_adapt`, `d`, `b` and its ablations, `d_adapt`).
     pub stage: String,
     /// Cached, resumed or trained.
     pub outcome: Outcome,

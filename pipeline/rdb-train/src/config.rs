@@ -27,6 +27,9 @@ pub struct TrainConfig {
     pub adapt: OptimConfig,
     /// D on the training scenes.
     pub d: DConfig,
+    /// D fine-tuned on the test scene's frames (images only, so only a D
+    /// conditioned on noise can adapt); zero epochs skips the stage.
+    pub d_adapt: OptimConfig,
     /// B on the training scenes, D frozen.
     pub b: BConfig,
     /// Further B variants trained beside `b.inputs` for the ablation
@@ -148,6 +151,11 @@ impl Default for TrainConfig {
                     lr: 1e-3,
                 },
             },
+            d_adapt: OptimConfig {
+                epochs: 0,
+                batch: 32,
+                lr: 5e-4,
+            },
             b: BConfig {
                 inputs: "s,l,h".to_string(),
                 embedding: 64,
@@ -209,6 +217,13 @@ impl BInputs {
             s.push_str(",h");
         }
         s
+    }
+}
+
+impl DConfig {
+    /// Whether D reads noise in place of the agents (`D_unsup`).
+    pub fn noise(&self) -> bool {
+        self.condition == "noise"
     }
 }
 
@@ -308,6 +323,11 @@ impl TrainConfig {
                 config.d.condition
             )));
         }
+        if config.d_adapt.epochs > 0 && !config.d.noise() {
+            return Err(Error::Config(
+                "d_adapt: D adapts on the test scene's images alone, never its positions, so it must be conditioned on noise (d.condition = \"noise\")".to_string(),
+            ));
+        }
         if !(0.0..=1.0).contains(&config.adapt_fraction) || config.seq_len == 0 {
             return Err(Error::Config(
                 "adapt_fraction must be in [0, 1] and seq_len positive".to_string(),
@@ -360,12 +380,21 @@ mod tests {
         assert!(TrainConfig::load(Task::Crowd, None, &["r.epoch=2".into()]).is_err());
         assert!(TrainConfig::load(Task::Crowd, None, &["b.inputs=x".into()]).is_err());
         assert!(TrainConfig::load(Task::Crowd, None, &["d.condition=positions".into()]).is_err());
-        assert_eq!(
+        assert!(
             TrainConfig::load(Task::Crowd, None, &["d.condition=noise".into()])
                 .unwrap()
                 .d
-                .condition,
-            "noise"
+                .noise()
+        );
+        // D adapts on images alone: a D that reads positions cannot.
+        assert!(TrainConfig::load(Task::Crowd, None, &["d_adapt.epochs=2".into()]).is_err());
+        assert!(
+            TrainConfig::load(
+                Task::Crowd,
+                None,
+                &["d_adapt.epochs=2".into(), "d.condition=noise".into()]
+            )
+            .is_ok()
         );
     }
 

@@ -1,5 +1,6 @@
 //! Training: R, then R adapted to the test scene, then D, then B, over the
-//! frame and agent tables of a leave-one-out fold.
+//! frame and agent tables of a leave-one-out fold; optionally D adapted to
+//! the test scene too, from its images alone.
 //!
 //! Each stage is a cached step (see [`cache`]): a second run on unchanged
 //! inputs trains nothing, a changed input retrains exactly the stages
@@ -77,12 +78,13 @@ pub trait Reporter: Sync {
     fn stage_done(&self, _report: &StageReport) {}
 }
 
-/// The stages in order.
-pub const STAGES: [&str; 4] = ["r", "r_adapt", "d", "b"];
+/// The stages in order. B trains with the unadapted D (its training scenes'
+/// dynamics), so `d_adapt` comes last and nothing trains downstream of it.
+pub const STAGES: [&str; 5] = ["r", "r_adapt", "d", "b", "d_adapt"];
 
 /// Code versions: bump one when its training code changes what it computes,
 /// so that cached checkpoints of that stage (and downstream) are retrained.
-const CODE_VERSION: [u32; 4] = [1, 1, 1, 2];
+const CODE_VERSION: [u32; 5] = [1, 1, 1, 2, 1];
 
 /// Where training reads and writes.
 #[derive(Debug, Clone)]
@@ -109,8 +111,10 @@ pub struct FoldReport {
 pub struct TrainedFold {
     /// R adapted to the test scene.
     pub r: InfoVae,
-    /// D.
+    /// D, adapted to the test scene if `d_adapt` ran.
     pub d: MdnRnn,
+    /// Whether D reads noise in place of the agents (`D_unsup`).
+    pub d_noise: bool,
     /// B for `b.inputs` first, then each ablation variant.
     pub b: Vec<(BInputs, AgentLstm)>,
 }
@@ -269,7 +273,7 @@ fn train(
     );
     let adapt_stage = stage(
         1,
-        adapt_key,
+        adapt_key.clone(),
         config.adapt.epochs,
         stages::batches(adapt_n, config.adapt.batch),
         adapt_section,
@@ -305,12 +309,12 @@ fn train(
         ]
         .concat(),
     );
-    let d_windows = data::windows(&train, config.seq_len + 1).len();
+    let d_windows = data::windows(&train, config.seq_len + 1);
     let d_stage = stage(
         2,
         d_key.clone(),
         config.d.optim.epochs,
-        stages::batches(d_windows, config.d.optim.batch),
+        stages::batches(d_windows.len(), config.d.optim.batch),
         d_section,
     );
     // B on the training scenes with D frozen: the configured inputs, then
@@ -376,7 +380,7 @@ fn train(
         latents: &latents,
         seq_len: config.seq_len,
         max_agents: config.max_agents,
-        noise: config.d.condition == "noise",
+        noise: config.d.noise(),
     };
     let d_optim = AdamConfig::new()
         .with_grad_clipping(Some(GradientClippingConfig::Value(config.d.clip as f32)));
@@ -390,9 +394,10 @@ fn train(
             seed: config.seed,
         },
         &config.d.optim,
-        d_optim,
+        d_optim.clone(),
         d_init,
         &d_data,
+        &d_windows,
     )?;
     reports.push(report);
 
@@ -430,12 +435,77 @@ fn train(
         bs.push((inputs, b.valid()));
     }
 
+    // D adapted to the test scene: its frames as the adapted R encodes them
+    // and noise in place of positions (images only, as R's adaptation), so
+    // that h_t carries the test scene's own dynamics. B keeps the D it
+    // trained with; the transfer rows take D from their own stages.
+    let r_adapted = r_adapted.valid();
+    let d = if with_b && config.d_adapt.epochs > 0 {
+        let len = config.seq_len + 1;
+        let windows: Vec<data::Window> = data::windows(std::slice::from_ref(&test), len)
+            .into_iter()
+            .filter(|w| w.start + len <= adapt_n)
+            .collect();
+        let section = format!(
+            "{}seq_len = {}\nmax_agents = {}\nadapt_fraction = {}\n",
+            section(&config.d_adapt),
+            config.seq_len,
+            config.max_agents,
+            config.adapt_fraction
+        );
+        let key = cache::stage_key(
+            STAGES[4],
+            CODE_VERSION[4],
+            &[&seed, &section, &d_key, &adapt_key, &test.frames_sha256],
+        );
+        let st = stage(
+            4,
+            key,
+            config.d_adapt.epochs,
+            stages::batches(windows.len(), config.d_adapt.batch),
+            section,
+        );
+        let latents = if cache::will_reuse(&st, forced(4)) {
+            Vec::new()
+        } else {
+            vec![stages::encode_all(
+                &r_adapted,
+                &test.images[..adapt_n],
+                &plain,
+            )?]
+        };
+        let (adapted, report) = stages::fit_d(
+            &stages::Run {
+                stage: &st,
+                force: forced(4),
+                device: &device,
+                seed: config.seed,
+            },
+            &config.d_adapt,
+            d_optim,
+            d,
+            &stages::DData {
+                scenes: std::slice::from_ref(&test),
+                latents: &latents,
+                seq_len: config.seq_len,
+                max_agents: config.max_agents,
+                noise: true,
+            },
+            &windows,
+        )?;
+        reports.push(report);
+        adapted.valid()
+    } else {
+        d_valid
+    };
+
     Ok(FoldReport {
         fold: fold.to_string(),
         stages: reports,
         models: TrainedFold {
-            r: r_adapted.valid(),
-            d: d_valid,
+            r: r_adapted,
+            d,
+            d_noise: config.d.noise(),
             b: bs,
         },
     })

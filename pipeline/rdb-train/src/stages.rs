@@ -180,20 +180,22 @@ pub(crate) struct DData<'a> {
     pub(crate) noise: bool,
 }
 
-/// Trains D on windows of `seq_len + 1` frames: each step predicts the next latent.
+/// Trains (or adapts) D on `windows` of `seq_len + 1` frames of `d`'s
+/// scenes: each step predicts the next latent.
 pub(crate) fn fit_d(
     ctx: &Run,
     optim: &OptimConfig,
     optimizer: AdamConfig,
     model: MdnRnn,
     d: &DData,
+    windows: &[Window],
 ) -> Result<(MdnRnn, StageReport)> {
-    let windows = data::windows(d.scenes, d.seq_len + 1);
     let t = d.seq_len;
     run(ctx.stage, ctx.force, model, optimizer.init(), |m, o, e| {
         if windows.is_empty() {
             return Err(Error::Data(format!(
-                "no window of {} frames in the training scenes",
+                "stage {}: no window of {} frames to train on",
+                ctx.stage.name,
                 t + 1
             )));
         }
