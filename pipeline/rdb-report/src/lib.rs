@@ -181,6 +181,7 @@ fn forecasts(
                 inputs,
                 latents: &scene.latents,
                 max_agents: config.max_agents,
+                d_noise: trained.d_noise,
                 samples: config.eval.samples,
                 temperature,
                 device: &device,

@@ -28,6 +28,8 @@ pub(crate) struct Predictor<'a> {
     pub(crate) latents: &'a [Vec<f32>],
     /// D's agent slots.
     pub(crate) max_agents: usize,
+    /// D reads noise in place of the agents (`D_unsup`).
+    pub(crate) d_noise: bool,
     /// Sampled futures per agent.
     pub(crate) samples: usize,
     /// D's sampling temperature.
@@ -40,6 +42,21 @@ pub(crate) fn to_vec<const N: usize>(t: Tensor<N>) -> Result<Vec<f32>> {
     t.into_data()
         .try_to_vec::<f32>()
         .map_err(|e| Error::Model(format!("{e:?}")))
+}
+
+/// D's conditioning at one step: the agents' vector, or, for a D trained on
+/// noise in place of positions (`D_unsup`), a standard normal draw of its
+/// shape, as in its training.
+pub(crate) fn d_condition(
+    agents: &[(i64, f32, f32)],
+    max_agents: usize,
+    noise: Option<&mut ChaCha8Rng>,
+    out: &mut [f32],
+) {
+    match noise {
+        Some(rng) => out.iter_mut().for_each(|v| *v = normal(rng) as f32),
+        None => rdb_train::agents_vector(agents, max_agents, out),
+    }
 }
 
 /// A standard normal draw (Box-Muller).
@@ -231,7 +248,12 @@ impl Predictor<'_> {
                     .map(|&(id, p)| (id, p[0] as f32, p[1] as f32))
                     .collect();
                 let off = (w * obs + t) * width;
-                rdb_train::agents_vector(&agents, self.max_agents, &mut a_obs[off..off + width]);
+                d_condition(
+                    &agents,
+                    self.max_agents,
+                    self.d_noise.then(|| &mut rngs[w]),
+                    &mut a_obs[off..off + width],
+                );
             }
         }
         let (mut mixture, mut d_state, warm_scene) = if self.uses_d() {
@@ -326,9 +348,10 @@ impl Predictor<'_> {
                         .zip(&last[row_start[j]..row_start[j + 1]])
                         .map(|(ag, p)| (ag.id, p[0] as f32, p[1] as f32))
                         .collect();
-                    rdb_train::agents_vector(
+                    d_condition(
                         &agents,
                         self.max_agents,
+                        self.d_noise.then(|| &mut rngs[ro.window]),
                         &mut a[j * width..(j + 1) * width],
                     );
                 }
@@ -432,4 +455,31 @@ fn last_gaussian(
             rho: f64::from(r[i]),
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn d_condition_is_the_agents_or_seeded_noise() {
+        let agents = [(4, 0.25, 0.5)];
+        let mut out = vec![9.0; 6];
+        d_condition(&agents, 2, None, &mut out);
+        assert_eq!(out, [0.25, 0.5, 1.0, 0.0, 0.0, 0.0]);
+        let draw = |seed| {
+            let mut v = vec![0.0; 6];
+            d_condition(
+                &agents,
+                2,
+                Some(&mut ChaCha8Rng::seed_from_u64(seed)),
+                &mut v,
+            );
+            v
+        };
+        // D_unsup never sees the positions, and its noise repeats with the seed.
+        assert_eq!(draw(1), draw(1));
+        assert_ne!(draw(1), draw(2));
+        assert!(draw(1).iter().all(|v| v.abs() < 6.0) && !draw(1).contains(&1.0));
+    }
 }

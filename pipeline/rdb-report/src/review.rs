@@ -9,6 +9,8 @@ use foxglove::messages::{
     PointsAnnotation, Pose, Quaternion, RawImage, SceneEntity, SceneUpdate, Timestamp, Vector3,
     line_primitive, packed_element_field, points_annotation,
 };
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use rdb_core::{Prediction, topics};
 use rdb_eval::{Accumulator, Forecast, Pick, Protocol, Window};
 use rdb_log::{ChannelId, McapFile, McapRecording};
@@ -447,6 +449,7 @@ pub(crate) fn reconstructions_and_imagined(
     let width = config.max_agents * 3;
     let mut recon = Vec::new();
     let mut imagined = Vec::new();
+    let mut noise = ChaCha8Rng::seed_from_u64(config.seed);
     for chunk in frames.chunks(64) {
         let z: Vec<f32> = chunk
             .iter()
@@ -465,7 +468,12 @@ pub(crate) fn reconstructions_and_imagined(
                     .map(|&(id, p)| (id, p[0] as f32, p[1] as f32))
                     .collect();
                 let off = (i * obs + k) * width;
-                rdb_train::agents_vector(&a, config.max_agents, &mut agents[off..off + width]);
+                crate::predict::d_condition(
+                    &a,
+                    config.max_agents,
+                    models.d_noise.then_some(&mut noise),
+                    &mut agents[off..off + width],
+                );
             }
         }
         let mut dreams = Vec::new();
