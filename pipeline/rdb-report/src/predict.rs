@@ -236,27 +236,28 @@ impl Predictor<'_> {
             LstmState::new(s.cell.select(0, idx.clone()), s.hidden.select(0, idx))
         };
 
-        // Warm-up of D on the observed frames' latents and agents, once per window.
-        let mut z_obs = Vec::with_capacity(windows.len() * obs * latent);
-        let mut a_obs = vec![0f32; windows.len() * obs * width];
-        for (w, win) in windows.iter().enumerate() {
-            for t in 0..obs {
-                let frame = win.start + t;
-                z_obs.extend_from_slice(&self.latents[frame]);
-                let agents: Vec<(i64, f32, f32)> = tracks.agents[frame]
-                    .iter()
-                    .map(|&(id, p)| (id, p[0] as f32, p[1] as f32))
-                    .collect();
-                let off = (w * obs + t) * width;
-                d_condition(
-                    &agents,
-                    self.max_agents,
-                    self.d_noise.then(|| &mut rngs[w]),
-                    &mut a_obs[off..off + width],
-                );
-            }
-        }
+        // Warm-up of D on the observed frames' latents and agents, once per
+        // window (and only if D runs: D_unsup's noise would shift B(s)'s draws).
         let (mut mixture, mut d_state, warm_scene) = if self.uses_d() {
+            let mut z_obs = Vec::with_capacity(windows.len() * obs * latent);
+            let mut a_obs = vec![0f32; windows.len() * obs * width];
+            for (w, win) in windows.iter().enumerate() {
+                for t in 0..obs {
+                    let frame = win.start + t;
+                    z_obs.extend_from_slice(&self.latents[frame]);
+                    let agents: Vec<(i64, f32, f32)> = tracks.agents[frame]
+                        .iter()
+                        .map(|&(id, p)| (id, p[0] as f32, p[1] as f32))
+                        .collect();
+                    let off = (w * obs + t) * width;
+                    d_condition(
+                        &agents,
+                        self.max_agents,
+                        self.d_noise.then(|| &mut rngs[w]),
+                        &mut a_obs[off..off + width],
+                    );
+                }
+            }
             let z = t3(z_obs, windows.len(), obs, latent);
             let (out, h, state) =
                 self.d
