@@ -241,6 +241,20 @@ fn train_caches_retrains_downstream_and_repeats_its_weights() {
         "no adaptation epochs, no stage"
     );
 
+    // A D that also reads the test scene's frames is another D (and B); the
+    // test frames then retrain it, and B still trains on the other scenes.
+    let joint = ["--set", "d.condition=noise", "--set", "d_test_frames=true"];
+    assert_eq!(
+        outcomes(&train(&tables, &ck, &joint)),
+        ["cached", "cached", "trained", "trained"]
+    );
+    rows[2].image[0] ^= 0xff;
+    rdb_core::tables::write_frames(&frames, "zara01", &rows).unwrap();
+    assert_eq!(
+        outcomes(&train(&tables, &ck, &joint)),
+        ["cached", "trained", "trained", "trained"]
+    );
+
     // --force retrains from the named stage on.
     assert_eq!(
         outcomes(&train(&tables, &ck, &["--force", "d"])),

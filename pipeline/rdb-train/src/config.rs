@@ -30,6 +30,10 @@ pub struct TrainConfig {
     /// D fine-tuned on the test scene's frames (images only, so only a D
     /// conditioned on noise can adapt); zero epochs skips the stage.
     pub d_adapt: OptimConfig,
+    /// D trains on the test scene's frames beside the training scenes' (the
+    /// first `adapt_fraction`, images only: a D conditioned on noise), so
+    /// that the D that B learns to read already knows the test dynamics.
+    pub d_test_frames: bool,
     /// B on the training scenes, D frozen.
     pub b: BConfig,
     /// Further B variants trained beside `b.inputs` for the ablation
@@ -156,6 +160,7 @@ impl Default for TrainConfig {
                 batch: 32,
                 lr: 5e-4,
             },
+            d_test_frames: false,
             b: BConfig {
                 inputs: "s,l,h".to_string(),
                 embedding: 64,
@@ -323,10 +328,15 @@ impl TrainConfig {
                 config.d.condition
             )));
         }
-        if config.d_adapt.epochs > 0 && !config.d.noise() {
-            return Err(Error::Config(
-                "d_adapt: D adapts on the test scene's images alone, never its positions, so it must be conditioned on noise (d.condition = \"noise\")".to_string(),
-            ));
+        for (used, what) in [
+            (config.d_adapt.epochs > 0, "d_adapt"),
+            (config.d_test_frames, "d_test_frames"),
+        ] {
+            if used && !config.d.noise() {
+                return Err(Error::Config(format!(
+                    "{what}: D sees the test scene's images alone, never its positions, so it must be conditioned on noise (d.condition = \"noise\")"
+                )));
+            }
         }
         if !(0.0..=1.0).contains(&config.adapt_fraction) || config.seq_len == 0 {
             return Err(Error::Config(
@@ -388,6 +398,7 @@ mod tests {
         );
         // D adapts on images alone: a D that reads positions cannot.
         assert!(TrainConfig::load(Task::Crowd, None, &["d_adapt.epochs=2".into()]).is_err());
+        assert!(TrainConfig::load(Task::Crowd, None, &["d_test_frames=true".into()]).is_err());
         assert!(
             TrainConfig::load(
                 Task::Crowd,

@@ -194,13 +194,15 @@ fn train(
             .ok_or_else(|| Error::Config(format!("--force {f:?}: stages are {STAGES:?}")))?,
     };
     let forced = |i: usize| i >= force_from;
-    let train: Vec<SceneTables> = config
+    // The training scenes, then the test scene: D may read all of them.
+    let mut scenes: Vec<SceneTables> = config
         .scenes
         .iter()
         .filter(|s| *s != fold)
         .map(|s| SceneTables::load(&paths.tables, s))
         .collect::<Result<_>>()?;
-    let test = SceneTables::load(&paths.tables, fold)?;
+    scenes.push(SceneTables::load(&paths.tables, fold)?);
+    let (train, test) = (&scenes[..scenes.len() - 1], &scenes[scenes.len() - 1]);
     let plain = rdb_models::cpu_device();
     let device = plain.clone().autodiff();
     let seed = config.seed.to_string();
@@ -291,25 +293,42 @@ fn train(
     )?;
     reports.push(report);
 
-    // D on the training scenes: R's latents and every agent's position.
+    // D on the training scenes: R's latents and every agent's position;
+    // with `d_test_frames`, also the test scene's adaptation frames as the
+    // adapted R encodes them (a D_unsup: no positions).
     // Latents and B's windows are only computed for a stage that will train.
-    let d_section = format!(
+    let mut d_section = format!(
         "{}seq_len = {}\nmax_agents = {}\n",
         section(&config.d),
         config.seq_len,
         config.max_agents
     );
+    if config.d_test_frames {
+        d_section.push_str(&format!(
+            "test_frames = true\nadapt_fraction = {}\n",
+            config.adapt_fraction
+        ));
+    }
     let agent_hashes: Vec<&str> = train.iter().map(|s| s.agents_sha256.as_str()).collect();
-    let d_key = cache::stage_key(
-        STAGES[2],
-        CODE_VERSION[2],
-        &[
-            &[seed.as_str(), d_section.as_str(), r_key.as_str()][..],
-            &agent_hashes,
-        ]
-        .concat(),
-    );
-    let d_windows = data::windows(&train, config.seq_len + 1);
+    let mut d_inputs = [
+        &[seed.as_str(), d_section.as_str(), r_key.as_str()][..],
+        &agent_hashes,
+    ]
+    .concat();
+    if config.d_test_frames {
+        d_inputs.extend([adapt_key.as_str(), test.frames_sha256.as_str()]);
+    }
+    let d_key = cache::stage_key(STAGES[2], CODE_VERSION[2], &d_inputs);
+    let d_scenes = if config.d_test_frames {
+        &scenes[..]
+    } else {
+        train
+    };
+    let len = config.seq_len + 1;
+    let d_windows: Vec<data::Window> = data::windows(d_scenes, len)
+        .into_iter()
+        .filter(|w| w.scene < train.len() || w.start + len <= adapt_n)
+        .collect();
     let d_stage = stage(
         2,
         d_key.clone(),
@@ -367,7 +386,7 @@ fn train(
     let need_latents = !cache::will_reuse(&d_stage, forced(2))
         || b_stages.iter().any(|st| !cache::will_reuse(st, forced(3)));
     let r_valid = r.valid();
-    let latents: Vec<Vec<Vec<f32>>> = if need_latents {
+    let mut latents: Vec<Vec<Vec<f32>>> = if need_latents {
         train
             .iter()
             .map(|s| stages::encode_all(&r_valid, &s.images, &plain))
@@ -375,12 +394,25 @@ fn train(
     } else {
         Vec::new()
     };
+    if config.d_test_frames && !cache::will_reuse(&d_stage, forced(2)) {
+        latents.push(stages::encode_all(
+            &r_adapted.valid(),
+            &test.images[..adapt_n],
+            &plain,
+        )?);
+    }
     let d_data = stages::DData {
-        scenes: &train,
+        scenes: d_scenes,
         latents: &latents,
         seq_len: config.seq_len,
         max_agents: config.max_agents,
         noise: config.d.noise(),
+    };
+    // B never reads the test scene: its windows hold positions.
+    let b_data = stages::DData {
+        scenes: train,
+        latents: &latents[..latents.len().min(train.len())],
+        ..d_data
     };
     let d_optim = AdamConfig::new()
         .with_grad_clipping(Some(GradientClippingConfig::Value(config.d.clip as f32)));
@@ -408,7 +440,7 @@ fn train(
         // D_unsup's noise for B's windows is drawn from the run's seed too.
         stages::seed_init(&plain, config.seed, "b/windows");
         let b_windows = if need_b {
-            stages::b_windows(&d_data, &d_valid, inputs, &plain)?
+            stages::b_windows(&b_data, &d_valid, inputs, &plain)?
         } else {
             Vec::new()
         };
@@ -441,8 +473,7 @@ fn train(
     // trained with; the transfer rows take D from their own stages.
     let r_adapted = r_adapted.valid();
     let d = if with_b && config.d_adapt.epochs > 0 {
-        let len = config.seq_len + 1;
-        let windows: Vec<data::Window> = data::windows(std::slice::from_ref(&test), len)
+        let windows: Vec<data::Window> = data::windows(std::slice::from_ref(test), len)
             .into_iter()
             .filter(|w| w.start + len <= adapt_n)
             .collect();
@@ -485,7 +516,7 @@ fn train(
             d_optim,
             d,
             &stages::DData {
-                scenes: std::slice::from_ref(&test),
+                scenes: std::slice::from_ref(test),
                 latents: &latents,
                 seq_len: config.seq_len,
                 max_agents: config.max_agents,
