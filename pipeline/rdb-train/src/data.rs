@@ -118,9 +118,15 @@ pub(crate) fn windows(scenes: &[SceneTables], len: usize) -> Vec<Window> {
     scenes
         .iter()
         .enumerate()
-        .flat_map(|(s, t)| {
-            (0..(t.len() + 1).saturating_sub(len)).map(move |start| Window { scene: s, start })
-        })
+        .flat_map(|(s, t)| windows_in(s, t.len(), len))
+        .collect()
+}
+
+/// Every window of `len` frames, stride 1, within the first `frames`
+/// frames of scene `scene` (the test scene's adaptation part).
+pub(crate) fn windows_in(scene: usize, frames: usize, len: usize) -> Vec<Window> {
+    (0..(frames + 1).saturating_sub(len))
+        .map(|start| Window { scene, start })
         .collect()
 }
 

@@ -292,6 +292,7 @@ fn train(
         &adapt_images,
     )?;
     reports.push(report);
+    let r_adapted = r_adapted.valid();
 
     // D on the training scenes: R's latents and every agent's position;
     // with `d_test_frames`, also the test scene's adaptation frames as the
@@ -325,10 +326,10 @@ fn train(
         train
     };
     let len = config.seq_len + 1;
-    let d_windows: Vec<data::Window> = data::windows(d_scenes, len)
-        .into_iter()
-        .filter(|w| w.scene < train.len() || w.start + len <= adapt_n)
-        .collect();
+    let mut d_windows = data::windows(train, len);
+    if config.d_test_frames {
+        d_windows.extend(data::windows_in(train.len(), adapt_n, len));
+    }
     let d_stage = stage(
         2,
         d_key.clone(),
@@ -396,7 +397,7 @@ fn train(
     };
     if config.d_test_frames && !cache::will_reuse(&d_stage, forced(2)) {
         latents.push(stages::encode_all(
-            &r_adapted.valid(),
+            &r_adapted,
             &test.images[..adapt_n],
             &plain,
         )?);
@@ -471,12 +472,8 @@ fn train(
     // and noise in place of positions (images only, as R's adaptation), so
     // that h_t carries the test scene's own dynamics. B keeps the D it
     // trained with; the transfer rows take D from their own stages.
-    let r_adapted = r_adapted.valid();
     let d = if with_b && config.d_adapt.epochs > 0 {
-        let windows: Vec<data::Window> = data::windows(std::slice::from_ref(test), len)
-            .into_iter()
-            .filter(|w| w.start + len <= adapt_n)
-            .collect();
+        let windows = data::windows_in(0, adapt_n, len);
         let section = format!(
             "{}seq_len = {}\nmax_agents = {}\nadapt_fraction = {}\n",
             section(&config.d_adapt),
