@@ -493,8 +493,11 @@ fn train(
             stages::batches(windows.len(), config.d_adapt.batch),
             section,
         );
-        let latents = if cache::will_reuse(&st, forced(4)) {
+        let test_latents = if cache::will_reuse(&st, forced(4)) {
             Vec::new()
+        } else if latents.len() > train.len() {
+            // D trained on these frames too (`d_test_frames`): encoded already.
+            latents.split_off(train.len())
         } else {
             vec![stages::encode_all(
                 &r_adapted,
@@ -514,7 +517,7 @@ fn train(
             d,
             &stages::DData {
                 scenes: std::slice::from_ref(test),
-                latents: &latents,
+                latents: &test_latents,
                 seq_len: config.seq_len,
                 max_agents: config.max_agents,
                 noise: true,
