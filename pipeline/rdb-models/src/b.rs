@@ -51,6 +51,10 @@ pub struct AgentLstmConfig {
     /// LSTM units.
     #[config(default = 128)]
     pub hidden: usize,
+    /// Whether the head predicts a correction to the previous displacement
+    /// (constant velocity) rather than the displacement itself.
+    #[config(default = false)]
+    pub residual: bool,
 }
 
 /// B: input and scene embeddings, one LSTM shared by all agents, a head
@@ -61,6 +65,7 @@ pub struct AgentLstm {
     scene: Option<Linear>,
     lstm: Lstm,
     head: Linear,
+    residual: bool,
 }
 
 /// A bivariate Gaussian per agent and step.
@@ -85,6 +90,7 @@ impl AgentLstmConfig {
             scene,
             lstm: LstmConfig::new(input, self.hidden, true).init(device),
             head: LinearConfig::new(self.hidden, 5).init(device),
+            residual: self.residual,
         }
     }
 }
@@ -100,14 +106,20 @@ impl AgentLstm {
         scene: Option<Tensor<3>>,
         state: Option<LstmState<2>>,
     ) -> (Bivariate, LstmState<2>) {
+        // The previous scaled displacement, zero where there was none.
+        let previous = self.residual.then(|| features.clone().narrow(2, 2, 2));
         let mut input = relu(self.position.forward(features));
         if let (Some(layer), Some(scene)) = (&self.scene, scene) {
             input = Tensor::cat(vec![input, relu(layer.forward(scene))], 2);
         }
         let (h, state) = self.lstm.forward(input, state);
         let out = self.head.forward(h);
+        let mut mu = out.clone().narrow(2, 0, 2);
+        if let Some(previous) = previous {
+            mu = mu + previous;
+        }
         let g = Bivariate {
-            mu: out.clone().narrow(2, 0, 2),
+            mu,
             sigma: out.clone().narrow(2, 2, 2).exp(),
             rho: tanh(out.narrow(2, 4, 1)),
         };
@@ -157,6 +169,29 @@ mod tests {
             );
         }
         assert!(!AgentLstmConfig::new(0).init(&device).uses_scene());
+    }
+
+    #[test]
+    fn residual_mean_is_the_previous_displacement_plus_the_plain_mean() {
+        let device = crate::cpu_device();
+        let plain = AgentLstmConfig::new(0).init(&device);
+        let residual = AgentLstmConfig::new(0)
+            .with_residual(true)
+            .init(&device)
+            .load_record(plain.clone().into_record());
+        let f: Vec<f32> = [0.5, 0.5, 0.0, 0.0, 0.0, 0.51, 0.49, 1.0, -1.0, 1.0].to_vec();
+        let f = Tensor::<3>::from_data(TensorData::new(f, [1, 2, AGENT_FEATURES]), &device);
+        let (a, _) = plain.forward(f.clone(), None, None);
+        let (b, _) = residual.forward(f, None, None);
+        let diff: Vec<f32> = (b.mu - a.mu).into_data().try_to_vec().unwrap();
+        let expected = [0.0, 0.0, 1.0, -1.0];
+        for (d, e) in diff.iter().zip(expected) {
+            assert!((d - e).abs() < 1e-5, "{diff:?}");
+        }
+        assert_eq!(
+            a.sigma.into_data().try_to_vec::<f32>().unwrap(),
+            b.sigma.into_data().try_to_vec::<f32>().unwrap()
+        );
     }
 
     #[test]

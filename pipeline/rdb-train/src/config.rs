@@ -112,6 +112,10 @@ pub struct BConfig {
     pub embedding: usize,
     /// LSTM units.
     pub hidden: usize,
+    /// Whether B's mean is the previous displacement plus a learned
+    /// correction (constant velocity when the head outputs zero).
+    #[serde(default)]
+    pub residual: bool,
     /// Gradient clipping by global norm.
     pub clip: f64,
     /// Optimisation.
@@ -165,6 +169,7 @@ impl Default for TrainConfig {
                 inputs: "s,l,h".to_string(),
                 embedding: 64,
                 hidden: 128,
+                residual: false,
                 clip: 10.0,
                 optim: OptimConfig {
                     epochs: 6,

@@ -170,6 +170,7 @@ fn b_config(config: &TrainConfig, inputs: BInputs) -> AgentLstmConfig {
     AgentLstmConfig::new(inputs.scene_width(config.r.latent, config.d.hidden))
         .with_embedding(config.b.embedding)
         .with_hidden(config.b.hidden)
+        .with_residual(config.b.residual)
 }
 
 fn train(
