@@ -2,6 +2,7 @@
 
 use burn::nn::{Linear, LinearConfig, Lstm, LstmConfig, LstmState};
 use burn::prelude::*;
+use burn::tensor::Distribution;
 use burn::tensor::activation::{relu, tanh};
 
 use crate::loss;
@@ -55,6 +56,9 @@ pub struct AgentLstmConfig {
     /// (constant velocity) rather than the displacement itself.
     #[config(default = false)]
     pub residual: bool,
+    /// Probability of zeroing each element of the scene vector in training.
+    #[config(default = 0.0)]
+    pub scene_dropout: f64,
 }
 
 /// B: input and scene embeddings, one LSTM shared by all agents, a head
@@ -66,6 +70,7 @@ pub struct AgentLstm {
     lstm: Lstm,
     head: Linear,
     residual: bool,
+    scene_dropout: f64,
 }
 
 /// A bivariate Gaussian per agent and step.
@@ -91,6 +96,7 @@ impl AgentLstmConfig {
             lstm: LstmConfig::new(input, self.hidden, true).init(device),
             head: LinearConfig::new(self.hidden, 5).init(device),
             residual: self.residual,
+            scene_dropout: self.scene_dropout,
         }
     }
 }
@@ -110,6 +116,7 @@ impl AgentLstm {
         let previous = self.residual.then(|| features.clone().narrow(2, 2, 2));
         let mut input = relu(self.position.forward(features));
         if let (Some(layer), Some(scene)) = (&self.scene, scene) {
+            let scene = self.drop_scene(scene);
             input = Tensor::cat(vec![input, relu(layer.forward(scene))], 2);
         }
         let (h, state) = self.lstm.forward(input, state);
@@ -124,6 +131,18 @@ impl AgentLstm {
             rho: tanh(out.narrow(2, 4, 1)),
         };
         (g, state)
+    }
+
+    /// Dropout on the scene vector, only where a backward pass can follow.
+    /// By hand rather than `nn::Dropout`, whose training flag would enter
+    /// the record and break loading the checkpoints saved without it.
+    fn drop_scene(&self, scene: Tensor<3>) -> Tensor<3> {
+        if self.scene_dropout == 0.0 || !scene.device().is_autodiff() {
+            return scene;
+        }
+        let keep = 1.0 - self.scene_dropout;
+        let mask = scene.random_like(Distribution::Bernoulli(keep));
+        scene * mask / keep
     }
 
     /// Whether B reads a scene vector (false for B(s)).
@@ -145,7 +164,6 @@ impl AgentLstm {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::tensor::Distribution;
 
     #[test]
     fn shapes_for_any_number_of_agents() {
@@ -192,6 +210,27 @@ mod tests {
             a.sigma.into_data().try_to_vec::<f32>().unwrap(),
             b.sigma.into_data().try_to_vec::<f32>().unwrap()
         );
+    }
+
+    #[test]
+    fn scene_dropout_acts_in_training_only() {
+        let plain = crate::cpu_device();
+        let train = plain.clone().autodiff();
+        let config = AgentLstmConfig::new(32).with_scene_dropout(0.5);
+        let b = config.init(&train);
+        let ones = |device: &Device| Tensor::<3>::ones([3, 4, 32], device);
+        let dropped: Vec<f32> = b.drop_scene(ones(&train)).into_data().try_to_vec().unwrap();
+        // Kept elements are scaled by 1 / (1 - p) so the layer's input keeps its mean.
+        assert!(dropped.iter().all(|v| *v == 0.0 || (*v - 2.0).abs() < 1e-6));
+        let zeros = dropped.iter().filter(|v| **v == 0.0).count();
+        assert!((96..288).contains(&zeros), "{zeros} of 384 dropped");
+        let eval: Vec<f32> = b
+            .valid()
+            .drop_scene(ones(&plain))
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        assert!(eval.iter().all(|v| *v == 1.0));
     }
 
     #[test]

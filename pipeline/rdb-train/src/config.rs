@@ -116,6 +116,9 @@ pub struct BConfig {
     /// correction (constant velocity when the head outputs zero).
     #[serde(default)]
     pub residual: bool,
+    /// Probability of dropping each element of B's scene vector in training.
+    #[serde(default)]
+    pub scene_dropout: f64,
     /// Gradient clipping by global norm.
     pub clip: f64,
     /// Optimisation.
@@ -170,6 +173,7 @@ impl Default for TrainConfig {
                 embedding: 64,
                 hidden: 128,
                 residual: false,
+                scene_dropout: 0.0,
                 clip: 10.0,
                 optim: OptimConfig {
                     epochs: 6,
@@ -343,6 +347,12 @@ impl TrainConfig {
                 )));
             }
         }
+        if !(0.0..1.0).contains(&config.b.scene_dropout) {
+            return Err(Error::Config(format!(
+                "b.scene_dropout = {}: a probability in [0, 1)",
+                config.b.scene_dropout
+            )));
+        }
         if !(0.0..=1.0).contains(&config.adapt_fraction) || config.seq_len == 0 {
             return Err(Error::Config(
                 "adapt_fraction must be in [0, 1] and seq_len positive".to_string(),
@@ -394,6 +404,7 @@ mod tests {
         );
         assert!(TrainConfig::load(Task::Crowd, None, &["r.epoch=2".into()]).is_err());
         assert!(TrainConfig::load(Task::Crowd, None, &["b.inputs=x".into()]).is_err());
+        assert!(TrainConfig::load(Task::Crowd, None, &["b.scene_dropout=1.0".into()]).is_err());
         assert!(TrainConfig::load(Task::Crowd, None, &["d.condition=positions".into()]).is_err());
         assert!(
             TrainConfig::load(Task::Crowd, None, &["d.condition=noise".into()])

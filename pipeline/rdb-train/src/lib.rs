@@ -171,6 +171,7 @@ fn b_config(config: &TrainConfig, inputs: BInputs) -> AgentLstmConfig {
         .with_embedding(config.b.embedding)
         .with_hidden(config.b.hidden)
         .with_residual(config.b.residual)
+        .with_scene_dropout(config.b.scene_dropout)
 }
 
 fn train(
@@ -359,6 +360,13 @@ fn train(
                 "{}seq_len = {}\n",
                 section(&BConfig {
                     inputs: v.label(),
+                    // B(s) has no scene vector to drop from: the setting
+                    // must not retrain it.
+                    scene_dropout: if v.scene_width(1, 1) > 0 {
+                        config.b.scene_dropout
+                    } else {
+                        0.0
+                    },
                     ..config.b.clone()
                 }),
                 config.seq_len
