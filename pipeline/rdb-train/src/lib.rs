@@ -386,10 +386,8 @@ fn train(
                 .concat(),
             );
             let mut st = stage(3, key, config.b.optim.epochs, 0, b_section);
-            if i > 0 {
-                st.name = ablation_stage(*v);
-                st.dir = cache::Stage::dir_for(&paths.checkpoints, fold, st.name, &st.key);
-            }
+            st.name = b_stage_name(i, *v);
+            st.dir = cache::Stage::dir_for(&paths.checkpoints, fold, st.name, &st.key);
             st
         })
         .collect();
@@ -551,8 +549,46 @@ fn train(
     })
 }
 
-/// The stage name of a B ablation variant: `b_s`, `b_s_l`, `b_s_h`.
-fn ablation_stage(v: BInputs) -> &'static str {
+/// B's mean negative log-likelihood on every window of the test scene with
+/// all of its inputs observed: R's latents of the true frames, D run on
+/// them, the true positions. It is B's training loss on data B never saw,
+/// so the gap between the two is over-fitting, apart from the rollout.
+/// One `(stage, nll)` per B of `models`, named as the training stages.
+pub fn test_nll(
+    fold: &str,
+    config: &TrainConfig,
+    paths: &TrainPaths,
+    models: &TrainedFold,
+) -> Result<Vec<(&'static str, f64)>> {
+    let test = SceneTables::load(&paths.tables, fold)?;
+    let device = rdb_models::cpu_device();
+    let latents = vec![stages::encode_all(&models.r, &test.images, &device)?];
+    let data = stages::DData {
+        scenes: std::slice::from_ref(&test),
+        latents: &latents,
+        seq_len: config.seq_len,
+        max_agents: config.max_agents,
+        noise: models.d_noise,
+    };
+    stages::seed_init(&device, config.seed, "b/test_windows");
+    models
+        .b
+        .iter()
+        .enumerate()
+        .map(|(i, (inputs, b))| {
+            let windows = stages::b_windows(&data, &models.d, *inputs, &device)?;
+            let nll = stages::b_nll(b, &windows, config.seq_len, &device)?;
+            Ok((b_stage_name(i, *inputs), nll))
+        })
+        .collect()
+}
+
+/// The stage name of the `i`-th B of a run: `b` for the configured inputs,
+/// then `b_s`, `b_s_l`, `b_s_h` for the ablation variants.
+fn b_stage_name(i: usize, v: BInputs) -> &'static str {
+    if i == 0 {
+        return STAGES[3];
+    }
     match (v.latent, v.hidden) {
         (false, false) => "b_s",
         (true, false) => "b_s_l",

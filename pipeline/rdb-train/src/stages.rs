@@ -279,41 +279,81 @@ pub(crate) fn fit_b(
             return Err(Error::Data("no agents in the training windows".to_string()));
         }
         epoch(ctx, optim, m, o, e, usable.len(), |m, chunk| {
-            let (mut pos, mut next, mut mask, mut scene) =
-                (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-            let (mut n, mut width) = (0, 0);
-            for &k in chunk {
-                let w = usable[k];
-                width = w.scene.len() / t;
-                for (p, present) in w.tracks.positions.iter().zip(&w.tracks.present) {
-                    for step in 0..t {
-                        let previous = (step > 0 && present[step - 1]).then(|| p[step - 1]);
-                        if present[step] {
-                            pos.extend_from_slice(&agent_features(previous, p[step]));
-                        } else {
-                            pos.extend_from_slice(&[0.0; AGENT_FEATURES]);
-                        }
-                        let scored = present[step] && present[step + 1];
-                        next.extend_from_slice(&if scored {
-                            offset_target(p[step], p[step + 1])
-                        } else {
-                            [0.0; 2]
-                        });
-                        mask.push(if scored { 1.0f32 } else { 0.0 });
-                    }
-                    // Every agent of a window reads the same scene vector.
-                    scene.extend_from_slice(&w.scene);
-                    n += 1;
-                }
-            }
-            let tensor = |v: Vec<f32>, d: usize| {
-                Tensor::<3>::from_data(TensorData::new(v, [n, t, d]), ctx.device)
-            };
-            let scene = (width > 0).then(|| tensor(scene, width));
-            let (g, _) = m.forward(tensor(pos, AGENT_FEATURES), scene, None);
-            Ok(m.loss(&g, tensor(next, 2), tensor(mask, 1)))
+            let batch: Vec<&BWindow> = chunk.iter().map(|&k| usable[k]).collect();
+            let (features, scene, next, mask) = b_batch(&batch, t, ctx.device);
+            let (g, _) = m.forward(features, scene, None);
+            Ok(m.loss(&g, next, mask))
         })
     })
+}
+
+/// B's inputs and targets over every agent of `windows`: features, scene
+/// vectors (none for B(s)), scaled next displacements and the mask of the
+/// (agent, step) pairs scored, each `[agents, t, _]`.
+fn b_batch(
+    windows: &[&BWindow],
+    t: usize,
+    device: &Device,
+) -> (Tensor<3>, Option<Tensor<3>>, Tensor<3>, Tensor<3>) {
+    let (mut pos, mut next, mut mask, mut scene) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut n, mut width) = (0, 0);
+    for w in windows {
+        width = w.scene.len() / t;
+        for (p, present) in w.tracks.positions.iter().zip(&w.tracks.present) {
+            for step in 0..t {
+                let previous = (step > 0 && present[step - 1]).then(|| p[step - 1]);
+                if present[step] {
+                    pos.extend_from_slice(&agent_features(previous, p[step]));
+                } else {
+                    pos.extend_from_slice(&[0.0; AGENT_FEATURES]);
+                }
+                let scored = present[step] && present[step + 1];
+                next.extend_from_slice(&if scored {
+                    offset_target(p[step], p[step + 1])
+                } else {
+                    [0.0; 2]
+                });
+                mask.push(if scored { 1.0f32 } else { 0.0 });
+            }
+            // Every agent of a window reads the same scene vector.
+            scene.extend_from_slice(&w.scene);
+            n += 1;
+        }
+    }
+    let tensor =
+        |v: Vec<f32>, d: usize| Tensor::<3>::from_data(TensorData::new(v, [n, t, d]), device);
+    let scene = (width > 0).then(|| tensor(scene, width));
+    (
+        tensor(pos, AGENT_FEATURES),
+        scene,
+        tensor(next, 2),
+        tensor(mask, 1),
+    )
+}
+
+/// B's mean negative log-likelihood over every scored (agent, step) of
+/// `windows`, its training loss without a weight update.
+pub(crate) fn b_nll(
+    model: &AgentLstm,
+    windows: &[BWindow],
+    t: usize,
+    device: &Device,
+) -> Result<f64> {
+    let usable: Vec<&BWindow> = windows.iter().filter(|w| w.has_agents()).collect();
+    let (mut total, mut count) = (0.0, 0.0);
+    for chunk in usable.chunks(64) {
+        let (features, scene, next, mask) = b_batch(chunk, t, device);
+        let scored = f64::from(mask.clone().sum().into_scalar::<f32>());
+        let (g, _) = model.forward(features, scene, None);
+        total += f64::from(model.loss(&g, next, mask).into_scalar::<f32>()) * scored;
+        count += scored;
+    }
+    if count == 0.0 {
+        return Err(Error::Data(
+            "no agent present at two steps of a window".to_string(),
+        ));
+    }
+    Ok(total / count)
 }
 
 /// SHA-256 of a module's weights: every float parameter's values in visit
@@ -330,4 +370,60 @@ pub fn weights_sha256<M: Module>(model: &M) -> String {
     let mut c = Collect(Vec::new());
     model.visit(&mut c);
     rdb_core::sha256_hex(&c.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rdb_models::AgentLstmConfig;
+
+    /// `windows` windows of `t + 1` steps, agent counts cycling 0 to 2, one
+    /// agent missing its last step, so chunks differ in what they score.
+    fn windows(n: usize, t: usize, scene: usize) -> Vec<BWindow> {
+        (0..n)
+            .map(|i| {
+                let agents = i % 3;
+                let positions = (0..agents)
+                    .map(|a| {
+                        (0..=t)
+                            .map(|s| {
+                                [
+                                    0.1 * a as f32 + 0.01 * s as f32,
+                                    0.5 - 0.003 * (i + s) as f32,
+                                ]
+                            })
+                            .collect()
+                    })
+                    .collect();
+                let present = (0..agents)
+                    .map(|a| (0..=t).map(|s| a == 0 || s < t).collect())
+                    .collect();
+                BWindow {
+                    scene: (0..t * scene).map(|k| ((i + k) % 7) as f32 / 7.0).collect(),
+                    tracks: data::AgentTracks { positions, present },
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn test_nll_weights_every_scored_step_alike_across_chunks() {
+        let device = rdb_models::cpu_device();
+        let (t, width) = (4, 3);
+        let b = AgentLstmConfig::new(width)
+            .with_embedding(8)
+            .with_hidden(8)
+            .init(&device);
+        let all = windows(150, t, width);
+        let chunked = b_nll(&b, &all, t, &device).unwrap();
+        let refs: Vec<&BWindow> = all.iter().filter(|w| w.has_agents()).collect();
+        let (features, scene, next, mask) = b_batch(&refs, t, &device);
+        let (g, _) = b.forward(features, scene, None);
+        let whole = f64::from(b.loss(&g, next, mask).into_scalar::<f32>());
+        assert!(
+            (chunked - whole).abs() < 1e-4 * whole.abs().max(1.0),
+            "{chunked} against {whole}"
+        );
+        assert!(b_nll(&b, &windows(3, t, width)[..1], t, &device).is_err());
+    }
 }

@@ -58,7 +58,9 @@ impl TrainCommand {
             let report =
                 rdb_train::train_fold(&fold, &config, &paths, self.force.as_deref(), &bars)
                     .with_context(|| format!("training fold {fold}"))?;
-            print_report(&report);
+            let test_nll = rdb_train::test_nll(&fold, &config, &paths, &report.models)
+                .with_context(|| format!("scoring B on the test scene of fold {fold}"))?;
+            print_report(&report, &test_nll);
             println!(
                 "fold {} in {:.1} s on the {} backend",
                 report.fold,
@@ -70,7 +72,8 @@ impl TrainCommand {
     }
 }
 
-pub(crate) fn print_report(report: &rdb_train::FoldReport) {
+/// The stage table; B's stages also show their loss on the test scene.
+fn print_report(report: &rdb_train::FoldReport, test_nll: &[(&str, f64)]) {
     let rows: Vec<Vec<String>> = report
         .stages
         .iter()
@@ -86,6 +89,11 @@ pub(crate) fn print_report(report: &rdb_train::FoldReport) {
                 },
                 s.epochs.to_string(),
                 format!("{:.4}", s.final_loss),
+                test_nll
+                    .iter()
+                    .find(|(stage, _)| *stage == s.stage)
+                    .map(|(_, nll)| format!("{nll:.4}"))
+                    .unwrap_or_default(),
                 format!("{:.1}", s.seconds),
                 s.dir.display().to_string(),
             ]
@@ -97,6 +105,7 @@ pub(crate) fn print_report(report: &rdb_train::FoldReport) {
             "outcome",
             "epochs",
             "final loss",
+            "test nll",
             "seconds",
             "checkpoint",
         ],
