@@ -184,6 +184,7 @@ fn forecasts(
                 d_noise: trained.d_noise,
                 samples: config.eval.samples,
                 temperature,
+                future_frames: config.eval.future_frames,
                 device: &device,
             };
             learned_forecasts(scene, windows, &p, config.seed, model.name(), reporter)?

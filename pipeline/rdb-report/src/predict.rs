@@ -34,6 +34,8 @@ pub(crate) struct Predictor<'a> {
     pub(crate) samples: usize,
     /// D's sampling temperature.
     pub(crate) temperature: f64,
+    /// D steps on the true future frames' latents (`eval.future_frames`).
+    pub(crate) future_frames: bool,
     /// Where the tensors live.
     pub(crate) device: &'a Device,
 }
@@ -338,8 +340,18 @@ impl Predictor<'_> {
             if let Some(m) = &mixture {
                 let mut z_next = Vec::with_capacity(batch * latent);
                 for (j, ro) in rollouts.iter().enumerate() {
-                    let tau = ro.stochastic.then_some(self.temperature);
-                    m.sample(j, tau, &mut rngs[ro.window], &mut z_next);
+                    if self.future_frames {
+                        let frame = windows[ro.window].start + obs + k;
+                        let z = self.latents.get(frame).ok_or_else(|| {
+                            Error::Data(format!(
+                                "eval.future_frames: no frame {frame} in the scene"
+                            ))
+                        })?;
+                        z_next.extend_from_slice(z);
+                    } else {
+                        let tau = ro.stochastic.then_some(self.temperature);
+                        m.sample(j, tau, &mut rngs[ro.window], &mut z_next);
+                    }
                 }
                 let mut a = vec![0f32; batch * width];
                 for (j, ro) in rollouts.iter().enumerate() {

@@ -308,6 +308,7 @@ pub fn transfer(
             d_noise: plan.d_noise,
             samples,
             temperature: config.eval.temperature,
+            future_frames: config.eval.future_frames,
             device: &device,
         };
         let with_agents = windows.iter().filter(|w| !w.agents.is_empty()).count();

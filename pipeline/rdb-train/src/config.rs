@@ -55,6 +55,11 @@ pub struct EvalConfig {
     pub temperature_sweep: Vec<f64>,
     /// Every how many windows the sweep scores (it is a curve, not the headline).
     pub sweep_stride: usize,
+    /// A diagnostic, never a result: D steps on R's latents of the true
+    /// future frames instead of its own samples, to tell how much of the
+    /// rollout's error D's imagined frames cause.
+    #[serde(default)]
+    pub future_frames: bool,
 }
 
 /// Epochs, batch and learning rate of a stage.
@@ -187,6 +192,7 @@ impl Default for TrainConfig {
                 temperature: 0.21,
                 temperature_sweep: vec![0.01, 0.1, 0.21, 0.5, 1.0],
                 sweep_stride: 4,
+                future_frames: false,
             },
         }
     }
