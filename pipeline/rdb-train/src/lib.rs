@@ -549,17 +549,26 @@ fn train(
     })
 }
 
-/// B's mean negative log-likelihood on every window of the test scene with
-/// all of its inputs observed: R's latents of the true frames, D run on
-/// them, the true positions. It is B's training loss on data B never saw,
-/// so the gap between the two is over-fitting, apart from the rollout.
-/// One `(stage, nll)` per B of `models`, named as the training stages.
-pub fn test_nll(
+/// How one B does on the test scene's windows with all of its inputs observed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BScores {
+    /// Mean negative log-likelihood of the scaled displacements: the training loss.
+    pub nll: f64,
+    /// Mean distance from B's mean to the next position (normalised pixels).
+    pub step_error: f64,
+}
+
+/// Scores every B of `models` on every window of the test scene with all of
+/// its inputs observed: the adapted R's latents of the true frames, D run
+/// on them, the true positions. It is B's training loss on data B never
+/// saw, so the gap between the two is over-fitting, apart from the
+/// rollout. One `(stage, scores)` per B, named as the training stages.
+pub fn test_scores(
     fold: &str,
     config: &TrainConfig,
     paths: &TrainPaths,
     models: &TrainedFold,
-) -> Result<Vec<(&'static str, f64)>> {
+) -> Result<Vec<(&'static str, BScores)>> {
     let test = SceneTables::load(&paths.tables, fold)?;
     let device = rdb_models::cpu_device();
     let latents = vec![stages::encode_all(&models.r, &test.images, &device)?];
@@ -577,8 +586,8 @@ pub fn test_nll(
         .enumerate()
         .map(|(i, (inputs, b))| {
             let windows = stages::b_windows(&data, &models.d, *inputs, &device)?;
-            let nll = stages::b_nll(b, &windows, config.seq_len, &device)?;
-            Ok((b_stage_name(i, *inputs), nll))
+            let scores = stages::b_scores(b, &windows, config.seq_len, &device)?;
+            Ok((b_stage_name(i, *inputs), scores))
         })
         .collect()
 }

@@ -8,7 +8,9 @@ use burn::tensor::Distribution;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use rdb_models::{AGENT_FEATURES, AgentLstm, InfoVae, MdnRnn, agent_features, offset_target};
+use rdb_models::{
+    AGENT_FEATURES, AgentLstm, InfoVae, MdnRnn, OFFSET_SCALE, agent_features, offset_target,
+};
 
 use crate::cache::{Stage, StageReport, run};
 use crate::config::{BInputs, OptimConfig};
@@ -331,21 +333,26 @@ fn b_batch(
     )
 }
 
-/// B's mean negative log-likelihood over every scored (agent, step) of
-/// `windows`, its training loss without a weight update.
-pub(crate) fn b_nll(
+/// B's scores over every scored (agent, step) of `windows`, without a
+/// weight update: its training loss, and the error of its mean.
+pub(crate) fn b_scores(
     model: &AgentLstm,
     windows: &[BWindow],
     t: usize,
     device: &Device,
-) -> Result<f64> {
+) -> Result<crate::BScores> {
     let usable: Vec<&BWindow> = windows.iter().filter(|w| w.has_agents()).collect();
-    let (mut total, mut count) = (0.0, 0.0);
+    let (mut nll, mut error, mut count) = (0.0, 0.0, 0.0);
     for chunk in usable.chunks(64) {
         let (features, scene, next, mask) = b_batch(chunk, t, device);
         let scored = f64::from(mask.clone().sum().into_scalar::<f32>());
         let (g, _) = model.forward(features, scene, None);
-        total += f64::from(model.loss(&g, next, mask).into_scalar::<f32>()) * scored;
+        let miss = (g.mu.clone() - next.clone())
+            .powi_scalar(2)
+            .sum_dim(2)
+            .sqrt();
+        error += f64::from((miss * mask.clone()).sum().into_scalar::<f32>());
+        nll += f64::from(model.loss(&g, next, mask).into_scalar::<f32>()) * scored;
         count += scored;
     }
     if count == 0.0 {
@@ -353,7 +360,10 @@ pub(crate) fn b_nll(
             "no agent present at two steps of a window".to_string(),
         ));
     }
-    Ok(total / count)
+    Ok(crate::BScores {
+        nll: nll / count,
+        step_error: error / count / f64::from(OFFSET_SCALE),
+    })
 }
 
 /// SHA-256 of a module's weights: every float parameter's values in visit
@@ -407,7 +417,7 @@ mod tests {
     }
 
     #[test]
-    fn test_nll_weights_every_scored_step_alike_across_chunks() {
+    fn test_scores_weight_every_scored_step_alike_across_chunks() {
         let device = rdb_models::cpu_device();
         let (t, width) = (4, 3);
         let b = AgentLstmConfig::new(width)
@@ -415,7 +425,7 @@ mod tests {
             .with_hidden(8)
             .init(&device);
         let all = windows(150, t, width);
-        let chunked = b_nll(&b, &all, t, &device).unwrap();
+        let chunked = b_scores(&b, &all, t, &device).unwrap().nll;
         let refs: Vec<&BWindow> = all.iter().filter(|w| w.has_agents()).collect();
         let (features, scene, next, mask) = b_batch(&refs, t, &device);
         let (g, _) = b.forward(features, scene, None);
@@ -424,6 +434,6 @@ mod tests {
             (chunked - whole).abs() < 1e-4 * whole.abs().max(1.0),
             "{chunked} against {whole}"
         );
-        assert!(b_nll(&b, &windows(3, t, width)[..1], t, &device).is_err());
+        assert!(b_scores(&b, &windows(3, t, width)[..1], t, &device).is_err());
     }
 }

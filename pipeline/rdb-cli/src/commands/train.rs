@@ -58,9 +58,9 @@ impl TrainCommand {
             let report =
                 rdb_train::train_fold(&fold, &config, &paths, self.force.as_deref(), &bars)
                     .with_context(|| format!("training fold {fold}"))?;
-            let test_nll = rdb_train::test_nll(&fold, &config, &paths, &report.models)
+            let test = rdb_train::test_scores(&fold, &config, &paths, &report.models)
                 .with_context(|| format!("scoring B on the test scene of fold {fold}"))?;
-            print_report(&report, &test_nll);
+            print_report(&report, &test);
             println!(
                 "fold {} in {:.1} s on the {} backend",
                 report.fold,
@@ -72,12 +72,16 @@ impl TrainCommand {
     }
 }
 
-/// The stage table; B's stages also show their loss on the test scene.
-fn print_report(report: &rdb_train::FoldReport, test_nll: &[(&str, f64)]) {
+/// The stage table; B's stages also show how they do on the test scene.
+fn print_report(report: &rdb_train::FoldReport, test: &[(&str, rdb_train::BScores)]) {
     let rows: Vec<Vec<String>> = report
         .stages
         .iter()
         .map(|s| {
+            let scores = test.iter().find(|(stage, _)| *stage == s.stage);
+            let cell = |f: fn(&rdb_train::BScores) -> String| {
+                scores.map(|(_, t)| f(t)).unwrap_or_default()
+            };
             vec![
                 s.stage.clone(),
                 match s.outcome {
@@ -89,11 +93,8 @@ fn print_report(report: &rdb_train::FoldReport, test_nll: &[(&str, f64)]) {
                 },
                 s.epochs.to_string(),
                 format!("{:.4}", s.final_loss),
-                test_nll
-                    .iter()
-                    .find(|(stage, _)| *stage == s.stage)
-                    .map(|(_, nll)| format!("{nll:.4}"))
-                    .unwrap_or_default(),
+                cell(|t| format!("{:.4}", t.nll)),
+                cell(|t| format!("{:.5}", t.step_error)),
                 format!("{:.1}", s.seconds),
                 s.dir.display().to_string(),
             ]
@@ -106,6 +107,7 @@ fn print_report(report: &rdb_train::FoldReport, test_nll: &[(&str, f64)]) {
             "epochs",
             "final loss",
             "test nll",
+            "test step error",
             "seconds",
             "checkpoint",
         ],
