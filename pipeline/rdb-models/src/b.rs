@@ -145,6 +145,15 @@ impl AgentLstm {
         scene * mask / keep
     }
 
+    /// The share of the scene embedding's ReLU units that fire on `scene`
+    /// `[agents, time, scene]`; `None` for B(s). At zero, B reads nothing
+    /// of the scene, whatever the scene vector says.
+    pub fn scene_activity(&self, scene: Tensor<3>) -> Option<f64> {
+        let layer = self.scene.as_ref()?;
+        let fired = layer.forward(scene).greater_elem(0.0).float().mean();
+        Some(f64::from(fired.into_scalar::<f32>()))
+    }
+
     /// Whether B reads a scene vector (false for B(s)).
     pub fn uses_scene(&self) -> bool {
         self.scene.is_some()

@@ -556,6 +556,8 @@ pub struct BScores {
     pub nll: f64,
     /// Mean distance from B's mean to the next position (normalised pixels).
     pub step_error: f64,
+    /// Share of B's scene-embedding units that fire (`None` for B(s)).
+    pub scene_activity: Option<f64>,
 }
 
 /// Scores every B of `models` on every window of the test scene with all of

@@ -342,10 +342,13 @@ pub(crate) fn b_scores(
     device: &Device,
 ) -> Result<crate::BScores> {
     let usable: Vec<&BWindow> = windows.iter().filter(|w| w.has_agents()).collect();
-    let (mut nll, mut error, mut count) = (0.0, 0.0, 0.0);
+    let (mut nll, mut error, mut count, mut active) = (0.0, 0.0, 0.0, 0.0);
     for chunk in usable.chunks(64) {
         let (features, scene, next, mask) = b_batch(chunk, t, device);
         let scored = f64::from(mask.clone().sum().into_scalar::<f32>());
+        if let Some(a) = scene.clone().and_then(|s| model.scene_activity(s)) {
+            active += a * chunk.len() as f64;
+        }
         let (g, _) = model.forward(features, scene, None);
         let miss = (g.mu.clone() - next.clone())
             .powi_scalar(2)
@@ -363,6 +366,7 @@ pub(crate) fn b_scores(
     Ok(crate::BScores {
         nll: nll / count,
         step_error: error / count / f64::from(OFFSET_SCALE),
+        scene_activity: model.uses_scene().then(|| active / usable.len() as f64),
     })
 }
 

@@ -95,6 +95,11 @@ fn print_report(report: &rdb_train::FoldReport, test: &[(&str, rdb_train::BScore
                 format!("{:.4}", s.final_loss),
                 cell(|t| format!("{:.4}", t.nll)),
                 cell(|t| format!("{:.5}", t.step_error)),
+                cell(|t| {
+                    t.scene_activity
+                        .map(|a| format!("{:.0} %", a * 100.0))
+                        .unwrap_or_default()
+                }),
                 format!("{:.1}", s.seconds),
                 s.dir.display().to_string(),
             ]
@@ -108,6 +113,7 @@ fn print_report(report: &rdb_train::FoldReport, test: &[(&str, rdb_train::BScore
             "final loss",
             "test nll",
             "test step error",
+            "scene units firing",
             "seconds",
             "checkpoint",
         ],
