@@ -185,6 +185,17 @@ fn train_caches_retrains_downstream_and_repeats_its_weights() {
         ["cached"; 4],
         "a second run trains nothing"
     );
+    // B's scores on the test scene come with every run; another scene scores otherwise.
+    let test_nll = |out: &str| -> f64 {
+        let row = out.lines().find(|l| l.starts_with("b ")).unwrap();
+        row.split_whitespace().nth(4).unwrap().parse().unwrap()
+    };
+    let own = test_nll(&train(&tables, &ck, &[]));
+    let other = test_nll(&train(&tables, &ck, &["--score-scene", "hotel"]));
+    assert!(
+        own.is_finite() && other.is_finite() && own != other,
+        "{own} {other}"
+    );
 
     // Same seed, same weights, in another checkpoint folder.
     let ck2 = tmp.path().join("ck2");

@@ -560,18 +560,19 @@ pub struct BScores {
     pub scene_activity: Option<f64>,
 }
 
-/// Scores every B of `models` on every window of the test scene with all of
-/// its inputs observed: the adapted R's latents of the true frames, D run
-/// on them, the true positions. It is B's training loss on data B never
+/// Scores every B of `models` on every window of `scene` (the fold's test
+/// scene, or any other for comparison) with all of its inputs observed: the
+/// adapted R's latents of the true frames, D run on them, the true
+/// positions. On the test scene it is B's training loss on data B never
 /// saw, so the gap between the two is over-fitting, apart from the
 /// rollout. One `(stage, scores)` per B, named as the training stages.
 pub fn test_scores(
-    fold: &str,
+    scene: &str,
     config: &TrainConfig,
     paths: &TrainPaths,
     models: &TrainedFold,
 ) -> Result<Vec<(&'static str, BScores)>> {
-    let test = SceneTables::load(&paths.tables, fold)?;
+    let test = SceneTables::load(&paths.tables, scene)?;
     let device = rdb_models::cpu_device();
     let latents = vec![stages::encode_all(&models.r, &test.images, &device)?];
     let data = stages::DData {

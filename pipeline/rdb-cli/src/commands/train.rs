@@ -29,6 +29,10 @@ pub(crate) struct TrainCommand {
     /// Checkpoint root.
     #[arg(long, default_value = "checkpoints")]
     checkpoints: PathBuf,
+    /// Score B on this scene's windows instead of the test scene's (a
+    /// training scene, say, to compare).
+    #[arg(long)]
+    score_scene: Option<String>,
     /// Print the resolved config and exit.
     #[arg(long)]
     print_config: bool,
@@ -58,8 +62,9 @@ impl TrainCommand {
             let report =
                 rdb_train::train_fold(&fold, &config, &paths, self.force.as_deref(), &bars)
                     .with_context(|| format!("training fold {fold}"))?;
-            let test = rdb_train::test_scores(&fold, &config, &paths, &report.models)
-                .with_context(|| format!("scoring B on the test scene of fold {fold}"))?;
+            let scene = self.score_scene.as_deref().unwrap_or(&fold);
+            let test = rdb_train::test_scores(scene, &config, &paths, &report.models)
+                .with_context(|| format!("scoring fold {fold}'s B on scene {scene}"))?;
             print_report(&report, &test);
             println!(
                 "fold {} in {:.1} s on the {} backend",
