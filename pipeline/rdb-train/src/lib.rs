@@ -362,7 +362,7 @@ fn train(
                     inputs: v.label(),
                     // B(s) has no scene vector to drop from: the setting
                     // must not retrain it.
-                    scene_dropout: if v.scene_width(1, 1) > 0 {
+                    scene_dropout: if v.latent || v.hidden {
                         config.b.scene_dropout
                     } else {
                         0.0

@@ -342,13 +342,16 @@ pub(crate) fn b_scores(
     device: &Device,
 ) -> Result<crate::BScores> {
     let usable: Vec<&BWindow> = windows.iter().filter(|w| w.has_agents()).collect();
-    let (mut nll, mut error, mut count, mut active) = (0.0, 0.0, 0.0, 0.0);
+    let (mut nll, mut error, mut count) = (0.0, 0.0, 0.0);
+    let (mut active, mut rows) = (0.0, 0.0);
     for chunk in usable.chunks(64) {
         let (features, scene, next, mask) = b_batch(chunk, t, device);
         let scored = f64::from(mask.clone().sum().into_scalar::<f32>());
+        let n = features.dims()[0] as f64;
         if let Some(a) = scene.clone().and_then(|s| model.scene_activity(s)) {
-            active += a * chunk.len() as f64;
+            active += a * n;
         }
+        rows += n;
         let (g, _) = model.forward(features, scene, None);
         let miss = (g.mu.clone() - next.clone())
             .powi_scalar(2)
@@ -366,7 +369,7 @@ pub(crate) fn b_scores(
     Ok(crate::BScores {
         nll: nll / count,
         step_error: error / count / f64::from(OFFSET_SCALE),
-        scene_activity: model.uses_scene().then(|| active / usable.len() as f64),
+        scene_activity: model.uses_scene().then(|| active / rows),
     })
 }
 
