@@ -442,16 +442,23 @@ fn train(
     reports.push(report);
 
     let d_valid = d.valid();
-    let mut bs = Vec::new();
-    for (inputs, mut b_stage) in variants.into_iter().zip(b_stages) {
-        let need_b = !cache::will_reuse(&b_stage, forced(3));
+    // One set of windows for every B that trains: D runs over them once.
+    let to_train: Vec<BInputs> = variants
+        .iter()
+        .zip(&b_stages)
+        .filter(|(_, st)| !cache::will_reuse(st, forced(3)))
+        .map(|(v, _)| *v)
+        .collect();
+    let b_windows = if to_train.is_empty() {
+        Vec::new()
+    } else {
         // D_unsup's noise for B's windows is drawn from the run's seed too.
         stages::seed_init(&plain, config.seed, "b/windows");
-        let b_windows = if need_b {
-            stages::b_windows(&b_data, &d_valid, inputs, &plain)?
-        } else {
-            Vec::new()
-        };
+        let hidden = to_train.iter().any(|v| v.hidden);
+        stages::b_windows(&b_data, &d_valid, hidden, &plain)?
+    };
+    let mut bs = Vec::new();
+    for (inputs, mut b_stage) in variants.into_iter().zip(b_stages) {
         let b_trained_windows = b_windows.iter().filter(|w| w.has_agents()).count();
         b_stage.batches = stages::batches(b_trained_windows, config.b.optim.batch);
         stages::seed_init(&device, config.seed, STAGES[3]);
@@ -469,6 +476,7 @@ fn train(
             b_optim,
             b_init,
             &b_windows,
+            inputs,
             config.seq_len,
         )?;
         reports.push(report);
@@ -583,13 +591,14 @@ pub fn test_scores(
         noise: models.d_noise,
     };
     stages::seed_init(&device, config.seed, "b/test_windows");
+    let hidden = models.b.iter().any(|(v, _)| v.hidden);
+    let windows = stages::b_windows(&data, &models.d, hidden, &device)?;
     models
         .b
         .iter()
         .enumerate()
         .map(|(i, (inputs, b))| {
-            let windows = stages::b_windows(&data, &models.d, *inputs, &device)?;
-            let scores = stages::b_scores(b, &windows, config.seq_len, &device)?;
+            let scores = stages::b_scores(b, &windows, *inputs, config.seq_len, &device)?;
             Ok((b_stage_name(i, *inputs), scores))
         })
         .collect()

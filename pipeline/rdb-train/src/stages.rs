@@ -210,10 +210,14 @@ pub(crate) fn fit_d(
     })
 }
 
-/// One window of B's data: the scene vector per step and the agents' tracks.
+/// One window of B's data: R's latent and D's hidden state per step, and
+/// the agents' tracks. Every B variant reads its part of the same window,
+/// so D runs once per window whatever the variants.
 pub(crate) struct BWindow {
-    /// `[len - 1][scene]`, flattened.
-    scene: Vec<f32>,
+    /// `l_t`, `[len - 1][latent]` flattened.
+    latent: Vec<f32>,
+    /// `h_t`, `[len - 1][hidden]` flattened; empty when no variant reads it.
+    hidden: Vec<f32>,
     tracks: data::AgentTracks,
 }
 
@@ -222,42 +226,52 @@ impl BWindow {
     pub(crate) fn has_agents(&self) -> bool {
         !self.tracks.positions.is_empty()
     }
+
+    /// The scene vector a B with `inputs` reads, `[len - 1][scene]` flattened.
+    fn scene(&self, inputs: BInputs, t: usize) -> Vec<f32> {
+        let parts = [(inputs.latent, &self.latent), (inputs.hidden, &self.hidden)];
+        let mut out = Vec::new();
+        for step in 0..t {
+            for (_, part) in parts.iter().filter(|(used, _)| *used) {
+                let width = part.len() / t;
+                out.extend_from_slice(&part[step * width..(step + 1) * width]);
+            }
+        }
+        out
+    }
 }
 
-/// Precomputes B's windows: `[l_t, h_t]` from frozen R latents and D (run
-/// from a zero state at each window's start, as the authors do).
+/// Precomputes B's windows: `l_t` from frozen R latents and, when `hidden`,
+/// `h_t` from D (run from a zero state at each window's start, as the
+/// authors do).
 pub(crate) fn b_windows(
     d: &DData,
     frozen: &MdnRnn,
-    inputs: BInputs,
+    hidden: bool,
     device: &Device,
 ) -> Result<Vec<BWindow>> {
     let windows = data::windows(d.scenes, d.seq_len + 1);
     let t = d.seq_len;
+    let to_vec = |x: Tensor<3>| {
+        x.into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| Error::Data(format!("{e:?}")))
+    };
     let mut out = Vec::with_capacity(windows.len());
     for chunk in windows.chunks(64) {
         let (z, agents) = d_batch(chunk, d, t + 1, device);
         let z_in = z.narrow(1, 0, t);
-        let mut parts = Vec::new();
-        if inputs.latent {
-            parts.push(z_in.clone());
-        }
-        if inputs.hidden {
-            let (_, h, _) = frozen.forward(z_in, agents, None);
-            parts.push(h);
-        }
-        let scene: Vec<f32> = if parts.is_empty() {
-            Vec::new()
+        let h = if hidden {
+            to_vec(frozen.forward(z_in.clone(), agents, None).1)?
         } else {
-            Tensor::cat(parts, 2)
-                .into_data()
-                .try_to_vec::<f32>()
-                .map_err(|e| Error::Data(format!("{e:?}")))?
+            Vec::new()
         };
-        let per = scene.len() / chunk.len().max(1);
+        let l = to_vec(z_in)?;
+        let (l_per, h_per) = (l.len() / chunk.len(), h.len() / chunk.len());
         for (i, w) in chunk.iter().enumerate() {
             out.push(BWindow {
-                scene: scene[i * per..(i + 1) * per].to_vec(),
+                latent: l[i * l_per..(i + 1) * l_per].to_vec(),
+                hidden: h[i * h_per..(i + 1) * h_per].to_vec(),
                 tracks: data::agent_tracks(&d.scenes[w.scene], w.start, t + 1),
             });
         }
@@ -272,6 +286,7 @@ pub(crate) fn fit_b(
     optimizer: AdamConfig,
     model: AgentLstm,
     windows: &[BWindow],
+    inputs: BInputs,
     seq_len: usize,
 ) -> Result<(AgentLstm, StageReport)> {
     let t = seq_len;
@@ -282,7 +297,7 @@ pub(crate) fn fit_b(
         }
         epoch(ctx, optim, m, o, e, usable.len(), |m, chunk| {
             let batch: Vec<&BWindow> = chunk.iter().map(|&k| usable[k]).collect();
-            let (features, scene, next, mask) = b_batch(&batch, t, ctx.device);
+            let (features, scene, next, mask) = b_batch(&batch, inputs, t, ctx.device);
             let (g, _) = m.forward(features, scene, None);
             Ok(m.loss(&g, next, mask))
         })
@@ -290,17 +305,19 @@ pub(crate) fn fit_b(
 }
 
 /// B's inputs and targets over every agent of `windows`: features, scene
-/// vectors (none for B(s)), scaled next displacements and the mask of the
-/// (agent, step) pairs scored, each `[agents, t, _]`.
+/// vectors as `inputs` choose (none for B(s)), scaled next displacements and
+/// the mask of the (agent, step) pairs scored, each `[agents, t, _]`.
 fn b_batch(
     windows: &[&BWindow],
+    inputs: BInputs,
     t: usize,
     device: &Device,
 ) -> (Tensor<3>, Option<Tensor<3>>, Tensor<3>, Tensor<3>) {
     let (mut pos, mut next, mut mask, mut scene) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut n, mut width) = (0, 0);
     for w in windows {
-        width = w.scene.len() / t;
+        let window_scene = w.scene(inputs, t);
+        width = window_scene.len() / t;
         for (p, present) in w.tracks.positions.iter().zip(&w.tracks.present) {
             for step in 0..t {
                 let previous = (step > 0 && present[step - 1]).then(|| p[step - 1]);
@@ -318,7 +335,7 @@ fn b_batch(
                 mask.push(if scored { 1.0f32 } else { 0.0 });
             }
             // Every agent of a window reads the same scene vector.
-            scene.extend_from_slice(&w.scene);
+            scene.extend_from_slice(&window_scene);
             n += 1;
         }
     }
@@ -338,6 +355,7 @@ fn b_batch(
 pub(crate) fn b_scores(
     model: &AgentLstm,
     windows: &[BWindow],
+    inputs: BInputs,
     t: usize,
     device: &Device,
 ) -> Result<crate::BScores> {
@@ -345,7 +363,7 @@ pub(crate) fn b_scores(
     let (mut nll, mut error, mut count) = (0.0, 0.0, 0.0);
     let (mut active, mut rows) = (0.0, 0.0);
     for chunk in usable.chunks(64) {
-        let (features, scene, next, mask) = b_batch(chunk, t, device);
+        let (features, scene, next, mask) = b_batch(chunk, inputs, t, device);
         let scored = f64::from(mask.clone().sum().into_scalar::<f32>());
         let n = features.dims()[0] as f64;
         if let Some(a) = scene.clone().and_then(|s| model.scene_activity(s)) {
@@ -395,8 +413,9 @@ mod tests {
     use rdb_models::AgentLstmConfig;
 
     /// `windows` windows of `t + 1` steps, agent counts cycling 0 to 2, one
-    /// agent missing its last step, so chunks differ in what they score.
-    fn windows(n: usize, t: usize, scene: usize) -> Vec<BWindow> {
+    /// agent missing its last step, so chunks differ in what they score; a
+    /// latent of `latent` and a hidden state of 1 per step.
+    fn windows(n: usize, t: usize, latent: usize) -> Vec<BWindow> {
         (0..n)
             .map(|i| {
                 let agents = i % 3;
@@ -416,7 +435,10 @@ mod tests {
                     .map(|a| (0..=t).map(|s| a == 0 || s < t).collect())
                     .collect();
                 BWindow {
-                    scene: (0..t * scene).map(|k| ((i + k) % 7) as f32 / 7.0).collect(),
+                    latent: (0..t * latent)
+                        .map(|k| ((i + k) % 7) as f32 / 7.0)
+                        .collect(),
+                    hidden: (0..t).map(|k| -(k as f32)).collect(),
                     tracks: data::AgentTracks { positions, present },
                 }
             })
@@ -426,21 +448,37 @@ mod tests {
     #[test]
     fn test_scores_weight_every_scored_step_alike_across_chunks() {
         let device = rdb_models::cpu_device();
-        let (t, width) = (4, 3);
-        let b = AgentLstmConfig::new(width)
+        let (t, latent) = (4, 2);
+        let all_inputs = BInputs {
+            latent: true,
+            hidden: true,
+        };
+        let b = AgentLstmConfig::new(latent + 1)
             .with_embedding(8)
             .with_hidden(8)
             .init(&device);
-        let all = windows(150, t, width);
-        let chunked = b_scores(&b, &all, t, &device).unwrap().nll;
+        let all = windows(150, t, latent);
+        let chunked = b_scores(&b, &all, all_inputs, t, &device).unwrap().nll;
         let refs: Vec<&BWindow> = all.iter().filter(|w| w.has_agents()).collect();
-        let (features, scene, next, mask) = b_batch(&refs, t, &device);
+        let (features, scene, next, mask) = b_batch(&refs, all_inputs, t, &device);
         let (g, _) = b.forward(features, scene, None);
         let whole = f64::from(b.loss(&g, next, mask).into_scalar::<f32>());
         assert!(
             (chunked - whole).abs() < 1e-4 * whole.abs().max(1.0),
             "{chunked} against {whole}"
         );
-        assert!(b_scores(&b, &windows(3, t, width)[..1], t, &device).is_err());
+        let empty = &windows(3, t, latent)[..1];
+        assert!(b_scores(&b, empty, all_inputs, t, &device).is_err());
+    }
+
+    #[test]
+    fn each_variant_reads_its_part_of_the_scene_vector_step_by_step() {
+        let w = &windows(1, 2, 2)[0];
+        let read = |latent, hidden| w.scene(BInputs { latent, hidden }, 2);
+        let (l, h) = (&w.latent, &w.hidden);
+        assert_eq!(read(true, true), [l[0], l[1], h[0], l[2], l[3], h[1]]);
+        assert_eq!(read(true, false), l[..]);
+        assert_eq!(read(false, true), h[..]);
+        assert!(read(false, false).is_empty());
     }
 }
