@@ -59,6 +59,11 @@ pub struct AgentLstmConfig {
     /// Probability of zeroing each element of the scene vector in training.
     #[config(default = 0.0)]
     pub scene_dropout: f64,
+    /// Whether the scene embedding's pre-activations are standardised per
+    /// row before the ReLU, so that about half of its units fire whatever
+    /// the scene: a plain ReLU embedding learns to go silent.
+    #[config(default = false)]
+    pub scene_norm: bool,
 }
 
 /// B: input and scene embeddings, one LSTM shared by all agents, a head
@@ -71,6 +76,7 @@ pub struct AgentLstm {
     head: Linear,
     residual: bool,
     scene_dropout: f64,
+    scene_norm: bool,
 }
 
 /// A bivariate Gaussian per agent and step.
@@ -97,6 +103,7 @@ impl AgentLstmConfig {
             head: LinearConfig::new(self.hidden, 5).init(device),
             residual: self.residual,
             scene_dropout: self.scene_dropout,
+            scene_norm: self.scene_norm,
         }
     }
 }
@@ -117,7 +124,7 @@ impl AgentLstm {
         let mut input = relu(self.position.forward(features));
         if let (Some(layer), Some(scene)) = (&self.scene, scene) {
             let scene = self.drop_scene(scene);
-            input = Tensor::cat(vec![input, relu(layer.forward(scene))], 2);
+            input = Tensor::cat(vec![input, relu(self.scene_units(layer, scene))], 2);
         }
         let (h, state) = self.lstm.forward(input, state);
         let out = self.head.forward(h);
@@ -145,12 +152,33 @@ impl AgentLstm {
         scene * mask / keep
     }
 
+    /// The scene embedding's pre-activations, standardised over the units
+    /// when `scene_norm` is set.
+    fn scene_units(&self, layer: &Linear, scene: Tensor<3>) -> Tensor<3> {
+        let x = layer.forward(scene);
+        if !self.scene_norm {
+            return x;
+        }
+        let centred = x.clone() - x.mean_dim(2);
+        let scale = centred
+            .clone()
+            .powi_scalar(2)
+            .mean_dim(2)
+            .add_scalar(1e-5)
+            .sqrt();
+        centred / scale
+    }
+
     /// The share of the scene embedding's ReLU units that fire on `scene`
     /// `[agents, time, scene]`; `None` for B(s). At zero, B reads nothing
     /// of the scene, whatever the scene vector says.
     pub fn scene_activity(&self, scene: Tensor<3>) -> Option<f64> {
         let layer = self.scene.as_ref()?;
-        let fired = layer.forward(scene).greater_elem(0.0).float().mean();
+        let fired = self
+            .scene_units(layer, scene)
+            .greater_elem(0.0)
+            .float()
+            .mean();
         Some(f64::from(fired.into_scalar::<f32>()))
     }
 
@@ -240,6 +268,37 @@ mod tests {
             .try_to_vec()
             .unwrap();
         assert!(eval.iter().all(|v| *v == 1.0));
+    }
+
+    #[test]
+    fn scene_norm_keeps_units_firing_where_plain_relu_is_silent() {
+        let device = crate::cpu_device();
+        let silenced = |norm: bool| {
+            let mut b = AgentLstmConfig::new(16).with_scene_norm(norm).init(&device);
+            let layer = b.scene.as_mut().unwrap();
+            // A bias far below every weighted input: no plain unit can fire.
+            layer.bias = Some(burn::module::Param::from_tensor(Tensor::full(
+                [64],
+                -100.0,
+                &device,
+            )));
+            b
+        };
+        let scene = Tensor::<3>::random([5, 3, 16], Distribution::Normal(0.0, 1.0), &device);
+        assert_eq!(silenced(false).scene_activity(scene.clone()), Some(0.0));
+        let b = silenced(true);
+        let firing = b.scene_activity(scene.clone()).unwrap();
+        assert!((0.3..0.7).contains(&firing), "{firing}");
+        let units = b.scene_units(b.scene.as_ref().unwrap(), scene);
+        let mean: Vec<f32> = units.clone().mean_dim(2).into_data().try_to_vec().unwrap();
+        let square: Vec<f32> = units
+            .powi_scalar(2)
+            .mean_dim(2)
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        assert!(mean.iter().all(|m| m.abs() < 1e-4), "{mean:?}");
+        assert!(square.iter().all(|v| (v - 1.0).abs() < 1e-3), "{square:?}");
     }
 
     #[test]

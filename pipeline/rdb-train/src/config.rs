@@ -124,6 +124,10 @@ pub struct BConfig {
     /// Probability of dropping each element of B's scene vector in training.
     #[serde(default)]
     pub scene_dropout: f64,
+    /// Whether B standardises its scene embedding before the ReLU, so that
+    /// the embedding cannot go silent.
+    #[serde(default)]
+    pub scene_norm: bool,
     /// Gradient clipping by global norm.
     pub clip: f64,
     /// Optimisation.
@@ -179,6 +183,7 @@ impl Default for TrainConfig {
                 hidden: 128,
                 residual: false,
                 scene_dropout: 0.0,
+                scene_norm: false,
                 clip: 10.0,
                 optim: OptimConfig {
                     epochs: 6,
@@ -251,6 +256,19 @@ impl BConfig {
     /// Parses `inputs`.
     pub fn parsed_inputs(&self) -> Result<BInputs> {
         BInputs::parse(&self.inputs)
+    }
+
+    /// The settings of the B that reads `inputs`. B(s) has no scene
+    /// embedding, so the embedding's settings stay at their defaults there
+    /// and changing them never retrains it.
+    pub fn for_inputs(&self, inputs: BInputs) -> Self {
+        let scene = inputs.latent || inputs.hidden;
+        Self {
+            inputs: inputs.label(),
+            scene_dropout: if scene { self.scene_dropout } else { 0.0 },
+            scene_norm: scene && self.scene_norm,
+            ..self.clone()
+        }
     }
 }
 
@@ -429,6 +447,23 @@ mod tests {
             )
             .is_ok()
         );
+    }
+
+    #[test]
+    fn b_s_keeps_the_scene_embedding_settings_at_their_defaults() {
+        let c = TrainConfig::load(
+            Task::Crowd,
+            None,
+            &["b.scene_norm=true".into(), "b.scene_dropout=0.5".into()],
+        )
+        .unwrap();
+        let plain = BInputs::parse("s").unwrap();
+        assert_eq!(
+            c.b.for_inputs(plain),
+            TrainConfig::default().b.for_inputs(plain)
+        );
+        let full = c.b.for_inputs(BInputs::parse("s,l").unwrap());
+        assert!(full.scene_norm && full.scene_dropout == 0.5 && full.inputs == "s,l");
     }
 
     #[test]

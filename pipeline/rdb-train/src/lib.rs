@@ -172,6 +172,7 @@ fn b_config(config: &TrainConfig, inputs: BInputs) -> AgentLstmConfig {
         .with_hidden(config.b.hidden)
         .with_residual(config.b.residual)
         .with_scene_dropout(config.b.scene_dropout)
+        .with_scene_norm(config.b.scene_norm)
 }
 
 fn train(
@@ -358,17 +359,7 @@ fn train(
         .map(|(i, v)| {
             let b_section = format!(
                 "{}seq_len = {}\n",
-                section(&BConfig {
-                    inputs: v.label(),
-                    // B(s) has no scene vector to drop from: the setting
-                    // must not retrain it.
-                    scene_dropout: if v.latent || v.hidden {
-                        config.b.scene_dropout
-                    } else {
-                        0.0
-                    },
-                    ..config.b.clone()
-                }),
+                section(&config.b.for_inputs(*v)),
                 config.seq_len
             );
             let key = cache::stage_key(
@@ -557,7 +548,8 @@ fn train(
     })
 }
 
-/// How one B does on the test scene's windows with all of its inputs observed.
+/// How one B does on a scene's windows (the fold's test scene unless asked
+/// for another) with all of its inputs observed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BScores {
     /// Mean negative log-likelihood of the scaled displacements: the training loss.
