@@ -126,7 +126,7 @@ impl AgentLstm {
             let scene = self.drop_scene(scene);
             input = Tensor::cat(vec![input, relu(self.scene_units(layer, scene))], 2);
         }
-        let (h, state) = self.lstm.forward(input, state);
+        let (h, state) = crate::lstm::forward(&self.lstm, input, state);
         let out = self.head.forward(h);
         let mut mu = out.clone().narrow(2, 0, 2);
         if let Some(previous) = previous {

@@ -78,9 +78,8 @@ impl MdnRnn {
         state: Option<LstmState<2>>,
     ) -> (MdnOutput, Tensor<3>, LstmState<2>) {
         let embedded = relu(self.agents.forward(agents));
-        let (h, state) = self
-            .lstm
-            .forward(Tensor::cat(vec![latents, embedded], 2), state);
+        let (h, state) =
+            crate::lstm::forward(&self.lstm, Tensor::cat(vec![latents, embedded], 2), state);
         let [batch, time, _] = h.dims();
         let head: Tensor<4> =
             self.head

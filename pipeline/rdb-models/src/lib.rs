@@ -15,6 +15,7 @@ mod b;
 mod backend;
 mod d;
 pub mod loss;
+mod lstm;
 mod r;
 
 pub use b::{
