@@ -144,7 +144,7 @@ impl Mixture {
 
 impl Predictor<'_> {
     fn uses_d(&self) -> bool {
-        self.inputs.latent || self.inputs.hidden
+        self.inputs.reads_scene()
     }
 
     /// B's scene vector `[l_t, h_t]` (what this B reads of it), one row per

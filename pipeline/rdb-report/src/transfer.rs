@@ -283,7 +283,7 @@ pub fn transfer(
     let mut latents: BTreeMap<u8, Vec<Vec<f32>>> = BTreeMap::new();
     for (_, plan) in &plans {
         let key = plan.r as u8;
-        if latents.contains_key(&key) || !(plan.inputs.latent || plan.inputs.hidden) {
+        if latents.contains_key(&key) || !plan.inputs.reads_scene() {
             continue;
         }
         let r = match plan.r {

@@ -227,6 +227,11 @@ impl BInputs {
         })
     }
 
+    /// Whether B reads a scene vector at all (all but B(s)).
+    pub fn reads_scene(self) -> bool {
+        self.latent || self.hidden
+    }
+
     /// Width of B's scene vector: l_t and/or h_t.
     pub fn scene_width(self, latent: usize, hidden: usize) -> usize {
         usize::from(self.latent) * latent + usize::from(self.hidden) * hidden
@@ -262,7 +267,7 @@ impl BConfig {
     /// embedding, so the embedding's settings stay at their defaults there
     /// and changing them never retrains it.
     pub fn for_inputs(&self, inputs: BInputs) -> Self {
-        let scene = inputs.latent || inputs.hidden;
+        let scene = inputs.reads_scene();
         Self {
             inputs: inputs.label(),
             scene_dropout: if scene { self.scene_dropout } else { 0.0 },

@@ -123,6 +123,13 @@ pub(crate) fn fit_r(
     )
 }
 
+/// A tensor's values on the host, flattened.
+fn floats<const N: usize>(x: Tensor<N>) -> Result<Vec<f32>> {
+    x.into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| Error::Data(format!("{e:?}")))
+}
+
 /// Posterior means of every image, `[frames][latent]`.
 pub fn encode_all(r: &InfoVae, images: &[Vec<u8>], device: &Device) -> Result<Vec<Vec<f32>>> {
     let mut out = Vec::with_capacity(images.len());
@@ -130,10 +137,7 @@ pub fn encode_all(r: &InfoVae, images: &[Vec<u8>], device: &Device) -> Result<Ve
         let batch: Vec<&[u8]> = chunk.iter().map(Vec::as_slice).collect();
         let (mu, _) = r.encode(data::frames_tensor(&batch, device));
         let [n, l] = mu.dims();
-        let flat: Vec<f32> = mu
-            .into_data()
-            .try_to_vec::<f32>()
-            .map_err(|e| Error::Data(format!("{e:?}")))?;
+        let flat = floats(mu)?;
         out.extend((0..n).map(|i| flat[i * l..(i + 1) * l].to_vec()));
     }
     Ok(out)
@@ -252,21 +256,16 @@ pub(crate) fn b_windows(
 ) -> Result<Vec<BWindow>> {
     let windows = data::windows(d.scenes, d.seq_len + 1);
     let t = d.seq_len;
-    let to_vec = |x: Tensor<3>| {
-        x.into_data()
-            .try_to_vec::<f32>()
-            .map_err(|e| Error::Data(format!("{e:?}")))
-    };
     let mut out = Vec::with_capacity(windows.len());
     for chunk in windows.chunks(64) {
         let (z, agents) = d_batch(chunk, d, t + 1, device);
         let z_in = z.narrow(1, 0, t);
         let h = if hidden {
-            to_vec(frozen.forward(z_in.clone(), agents, None).1)?
+            floats(frozen.forward(z_in.clone(), agents, None).1)?
         } else {
             Vec::new()
         };
-        let l = to_vec(z_in)?;
+        let l = floats(z_in)?;
         let (l_per, h_per) = (l.len() / chunk.len(), h.len() / chunk.len());
         for (i, w) in chunk.iter().enumerate() {
             out.push(BWindow {
