@@ -948,7 +948,16 @@ fn error_vs_horizon(path: &Path, folds: &[FoldResults]) -> Result<()> {
 
 /// Per-scene ADE bars of the paper protocol (12 steps), with the paper's averages as lines.
 fn scene_bars(path: &Path, m: &Metrics, scenes: &[&str]) -> Result<()> {
-    let models = ["rdb", "rdb@mean", "b_lstm", "const_vel"];
+    // A run without ablations has no B(s) scores: a model without bars
+    // would only add an empty legend entry.
+    let models: Vec<&str> = ["rdb", "rdb@mean", "b_lstm", "const_vel"]
+        .into_iter()
+        .filter(|mo| {
+            scenes
+                .iter()
+                .any(|sc| get(m, "paper", sc, mo, 12).is_some())
+        })
+        .collect();
     let values: Vec<Vec<f64>> = scenes
         .iter()
         .map(|sc| {
@@ -958,7 +967,12 @@ fn scene_bars(path: &Path, m: &Metrics, scenes: &[&str]) -> Result<()> {
                 .collect()
         })
         .collect();
-    let top = values.iter().flatten().copied().fold(0.12f64, f64::max) * 1.15;
+    // The legend sits above the highest bar and line: each of its rows takes
+    // about 22 of the plot's 400 pixels.
+    let rows = models.len() + PAPER_TABLE_I.iter().filter(|p| p.1 == 12).count();
+    let legend = (rows as f64 * 22.0 + 16.0) / 400.0;
+    let highest = values.iter().flatten().copied().fold(0.12f64, f64::max);
+    let top = highest * 1.05 / (1.0 - legend);
     png(path, (1000, 480), |root| {
         let mut chart = ChartBuilder::on(root)
             .caption("paper protocol, 12 steps: ADE per scene (dashed: the paper's RDB and B-LSTM averages)", ("sans-serif", 17))

@@ -473,6 +473,79 @@ fn last_gaussian(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rdb_eval::AgentWindow;
+    use rdb_models::{AgentLstmConfig, MdnRnnConfig};
+
+    /// Two walkers over ten frames, and one window observing three frames
+    /// from `start` and predicting four.
+    fn walkers(start: usize) -> (Tracks, Window) {
+        let at = |id: i64, t: usize| [0.2 + 0.01 * t as f64, 0.3 + 0.1 * id as f64];
+        let tracks =
+            Tracks::from_rows((0..10).flat_map(|t| [0, 1].map(|id| (t as i64, id, at(id, t)))));
+        let agents = [0, 1]
+            .map(|id| AgentWindow {
+                id,
+                observed: (start..start + 3).map(|t| Some(at(id, t))).collect(),
+                truth: (start + 3..start + 7).map(|t| Some(at(id, t))).collect(),
+            })
+            .to_vec();
+        let window = Window {
+            start,
+            start_frame: start as i64,
+            horizons: vec![4],
+            steps: 4,
+            agents,
+        };
+        (tracks, window)
+    }
+
+    #[test]
+    fn future_frames_take_the_latents_from_the_frames_not_from_d() {
+        let device = rdb_models::cpu_device();
+        let d_config = MdnRnnConfig::new()
+            .with_latent(4)
+            .with_hidden(8)
+            .with_max_agents(3)
+            .with_agent_embedding(6);
+        let (d1, d2) = (d_config.init(&device), d_config.init(&device));
+        // B(s, l): with the true frames' latents it reads nothing of D.
+        let b = AgentLstmConfig::new(4).with_hidden(8).init(&device);
+        let latents: Vec<Vec<f32>> = (0..10)
+            .map(|t| (0..4).map(|i| ((t * 4 + i) as f32 * 0.37).sin()).collect())
+            .collect();
+        let (tracks, window) = walkers(2);
+        let predict = |d: &MdnRnn, future_frames: bool, window: &Window| {
+            Predictor {
+                d,
+                b: &b,
+                inputs: BInputs {
+                    latent: true,
+                    hidden: false,
+                },
+                latents: &latents,
+                max_agents: 3,
+                d_noise: false,
+                samples: 3,
+                temperature: 0.21,
+                future_frames,
+                device: &device,
+            }
+            .predict(&tracks, &[window], &[7])
+        };
+        let (a, b2) = (
+            predict(&d1, true, &window).unwrap(),
+            predict(&d2, true, &window).unwrap(),
+        );
+        assert_eq!(a, b2);
+        assert_ne!(
+            predict(&d1, false, &window).unwrap(),
+            predict(&d2, false, &window).unwrap()
+        );
+        // A window whose future runs past the scene's frames names the frame.
+        let (_, late) = walkers(5);
+        let err = predict(&d1, true, &late).unwrap_err().to_string();
+        assert!(err.contains("no frame 10"), "{err}");
+    }
 
     #[test]
     fn d_condition_is_the_agents_or_seeded_noise() {
