@@ -968,9 +968,9 @@ fn scene_bars(path: &Path, m: &Metrics, scenes: &[&str]) -> Result<()> {
         })
         .collect();
     // The legend sits above the highest bar and line: each of its rows takes
-    // about 22 of the plot's 400 pixels.
+    // about 18 of the plot's 400 pixels.
     let rows = models.len() + PAPER_TABLE_I.iter().filter(|p| p.1 == 12).count();
-    let legend = (rows as f64 * 22.0 + 16.0) / 400.0;
+    let legend = (rows as f64 * 18.0 + 12.0) / 400.0;
     let highest = values.iter().flatten().copied().fold(0.12f64, f64::max);
     let top = highest * 1.05 / (1.0 - legend);
     png(path, (1000, 480), |root| {
