@@ -532,11 +532,10 @@ mod tests {
             }
             .predict(&tracks, &[window], &[7])
         };
-        let (a, b2) = (
+        assert_eq!(
             predict(&d1, true, &window).unwrap(),
-            predict(&d2, true, &window).unwrap(),
+            predict(&d2, true, &window).unwrap()
         );
-        assert_eq!(a, b2);
         assert_ne!(
             predict(&d1, false, &window).unwrap(),
             predict(&d2, false, &window).unwrap()
