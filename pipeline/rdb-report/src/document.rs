@@ -946,18 +946,23 @@ fn error_vs_horizon(path: &Path, folds: &[FoldResults]) -> Result<()> {
     })
 }
 
-/// Per-scene ADE bars of the paper protocol (12 steps), with the paper's averages as lines.
-fn scene_bars(path: &Path, m: &Metrics, scenes: &[&str]) -> Result<()> {
-    // A run without ablations has no B(s) scores: a model without bars
-    // would only add an empty legend entry.
-    let models: Vec<&str> = ["rdb", "rdb@mean", "b_lstm", "const_vel"]
+/// The models of the per-scene bars that have a score on some scene: a run
+/// without ablations has no B(s), and a model without bars would only add
+/// an empty legend entry.
+fn bar_models<'a>(m: &Metrics, scenes: &[&str]) -> Vec<&'a str> {
+    ["rdb", "rdb@mean", "b_lstm", "const_vel"]
         .into_iter()
         .filter(|mo| {
             scenes
                 .iter()
                 .any(|sc| get(m, "paper", sc, mo, 12).is_some())
         })
-        .collect();
+        .collect()
+}
+
+/// Per-scene ADE bars of the paper protocol (12 steps), with the paper's averages as lines.
+fn scene_bars(path: &Path, m: &Metrics, scenes: &[&str]) -> Result<()> {
+    let models = bar_models(m, scenes);
     let values: Vec<Vec<f64>> = scenes
         .iter()
         .map(|sc| {
@@ -1114,4 +1119,38 @@ fn temperature(path: &Path, folds: &[FoldResults]) -> Result<()> {
             .map_err(s)?;
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scene_bars_leave_out_the_models_without_scores() {
+        let score = Score {
+            ade: 0.04,
+            fde: 0.08,
+            windows: 1,
+            agents: 1,
+            nll: None,
+            coverage_1sigma: None,
+            coverage_2sigma: None,
+        };
+        let mut m = Metrics::new();
+        for (scene, model) in [
+            ("eth", "rdb"),
+            ("zara01", "const_vel"),
+            ("zara01", "linear"),
+        ] {
+            m.entry("paper".into())
+                .or_default()
+                .entry(scene.into())
+                .or_default()
+                .entry(model.into())
+                .or_default()
+                .insert("12".into(), score);
+        }
+        assert_eq!(bar_models(&m, &["eth", "zara01"]), ["rdb", "const_vel"]);
+        assert_eq!(bar_models(&m, &["zara01"]), ["const_vel"]);
+    }
 }
