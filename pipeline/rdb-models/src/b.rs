@@ -64,6 +64,11 @@ pub struct AgentLstmConfig {
     /// the scene: a plain ReLU embedding learns to go silent.
     #[config(default = false)]
     pub scene_norm: bool,
+    /// Whether B reads only the agent's displacements and not where it is,
+    /// so that it predicts the same anywhere in the image: positions in a
+    /// test scene's camera mean nothing learned from the training scenes.
+    #[config(default = false)]
+    pub relative: bool,
 }
 
 /// B: input and scene embeddings, one LSTM shared by all agents, a head
@@ -77,6 +82,7 @@ pub struct AgentLstm {
     residual: bool,
     scene_dropout: f64,
     scene_norm: bool,
+    relative: bool,
 }
 
 /// A bivariate Gaussian per agent and step.
@@ -104,6 +110,7 @@ impl AgentLstmConfig {
             residual: self.residual,
             scene_dropout: self.scene_dropout,
             scene_norm: self.scene_norm,
+            relative: self.relative,
         }
     }
 }
@@ -121,6 +128,13 @@ impl AgentLstm {
     ) -> (Bivariate, LstmState<2>) {
         // The previous scaled displacement, zero where there was none.
         let previous = self.residual.then(|| features.clone().narrow(2, 2, 2));
+        let features = if self.relative {
+            let device = features.device();
+            let keep = Tensor::<1>::from_floats([0.0, 0.0, 1.0, 1.0, 1.0], &device);
+            features * keep.reshape([1, 1, AGENT_FEATURES])
+        } else {
+            features
+        };
         let mut input = relu(self.position.forward(features));
         if let (Some(layer), Some(scene)) = (&self.scene, scene) {
             let scene = self.drop_scene(scene);
@@ -247,6 +261,30 @@ mod tests {
             a.sigma.into_data().try_to_vec::<f32>().unwrap(),
             b.sigma.into_data().try_to_vec::<f32>().unwrap()
         );
+    }
+
+    #[test]
+    fn relative_b_predicts_the_same_wherever_the_agent_is() {
+        let device = crate::cpu_device();
+        let plain = AgentLstmConfig::new(0).init(&device);
+        let relative = AgentLstmConfig::new(0)
+            .with_relative(true)
+            .init(&device)
+            .load_record(plain.clone().into_record());
+        let at = |x: f32, y: f32| {
+            let f = [x, y, 0.0, 0.0, 0.0, x + 0.01, y - 0.01, 1.0, -1.0, 1.0].to_vec();
+            Tensor::<3>::from_data(TensorData::new(f, [1, 2, AGENT_FEATURES]), &device)
+        };
+        let mu = |b: &AgentLstm, f: Tensor<3>| -> Vec<f32> {
+            b.forward(f, None, None)
+                .0
+                .mu
+                .into_data()
+                .try_to_vec()
+                .unwrap()
+        };
+        assert_eq!(mu(&relative, at(0.2, 0.3)), mu(&relative, at(0.7, 0.9)));
+        assert_ne!(mu(&plain, at(0.2, 0.3)), mu(&plain, at(0.7, 0.9)));
     }
 
     #[test]

@@ -128,6 +128,9 @@ pub struct BConfig {
     /// the embedding cannot go silent.
     #[serde(default)]
     pub scene_norm: bool,
+    /// Whether B reads the agent's displacements only, not its position.
+    #[serde(default)]
+    pub relative: bool,
     /// Gradient clipping by global norm.
     pub clip: f64,
     /// Optimisation.
@@ -184,6 +187,7 @@ impl Default for TrainConfig {
                 residual: false,
                 scene_dropout: 0.0,
                 scene_norm: false,
+                relative: false,
                 clip: 10.0,
                 optim: OptimConfig {
                     epochs: 6,

@@ -173,6 +173,7 @@ fn b_config(config: &TrainConfig, inputs: BInputs) -> AgentLstmConfig {
         .with_residual(config.b.residual)
         .with_scene_dropout(config.b.scene_dropout)
         .with_scene_norm(config.b.scene_norm)
+        .with_relative(config.b.relative)
 }
 
 fn train(
