@@ -129,6 +129,7 @@ impl AgentLstm {
         // The previous scaled displacement, zero where there was none.
         let previous = self.residual.then(|| features.clone().narrow(2, 2, 2));
         let features = if self.relative {
+            // The position is the first two of `agent_features`.
             let device = features.device();
             let keep = Tensor::<1>::from_floats([0.0, 0.0, 1.0, 1.0, 1.0], &device);
             features * keep.reshape([1, 1, AGENT_FEATURES])
