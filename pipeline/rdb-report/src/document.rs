@@ -949,7 +949,7 @@ fn error_vs_horizon(path: &Path, folds: &[FoldResults]) -> Result<()> {
 /// The models of the per-scene bars that have a score on some scene: a run
 /// without ablations has no B(s), and a model without bars would only add
 /// an empty legend entry.
-fn bar_models<'a>(m: &Metrics, scenes: &[&str]) -> Vec<&'a str> {
+fn bar_models(m: &Metrics, scenes: &[&str]) -> Vec<&'static str> {
     ["rdb", "rdb@mean", "b_lstm", "const_vel"]
         .into_iter()
         .filter(|mo| {
