@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rdb_eval::{Forecast, Gaussian, Tracks, Window};
 use rdb_models::{AGENT_FEATURES, AgentLstm, MdnOutput, MdnRnn, OFFSET_SCALE, agent_features};
-use rdb_train::BInputs;
+use rdb_train::{BInputs, host_floats};
 
 use crate::{Error, Result};
 
@@ -38,12 +38,6 @@ pub(crate) struct Predictor<'a> {
     pub(crate) future_frames: bool,
     /// Where the tensors live.
     pub(crate) device: &'a Device,
-}
-
-pub(crate) fn to_vec<const N: usize>(t: Tensor<N>) -> Result<Vec<f32>> {
-    t.into_data()
-        .try_to_vec::<f32>()
-        .map_err(|e| Error::Model(format!("{e:?}")))
 }
 
 /// D's conditioning at one step: the agents' vector, or, for a D trained on
@@ -93,9 +87,9 @@ impl Mixture {
         let last = last_step_of(out, t);
         let [_, _, latent, k] = last.logits.dims();
         Ok(Self {
-            logits: to_vec(last.logits)?,
-            mu: to_vec(last.mu)?,
-            log_sigma: to_vec(last.log_sigma)?,
+            logits: host_floats(last.logits)?,
+            mu: host_floats(last.mu)?,
+            log_sigma: host_floats(last.log_sigma)?,
             latent,
             k,
         })
@@ -458,9 +452,9 @@ fn last_gaussian(
     rho: &Tensor<3>,
     t: usize,
 ) -> Result<Vec<Step>> {
-    let m = to_vec(mu.clone().narrow(1, t - 1, 1))?;
-    let s = to_vec(sigma.clone().narrow(1, t - 1, 1))?;
-    let r = to_vec(rho.clone().narrow(1, t - 1, 1))?;
+    let m = host_floats(mu.clone().narrow(1, t - 1, 1))?;
+    let s = host_floats(sigma.clone().narrow(1, t - 1, 1))?;
+    let r = host_floats(rho.clone().narrow(1, t - 1, 1))?;
     Ok((0..r.len())
         .map(|i| Step {
             mu: [f64::from(m[2 * i]), f64::from(m[2 * i + 1])],

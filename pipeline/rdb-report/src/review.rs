@@ -18,7 +18,7 @@ use rdb_models::MdnRnn;
 use rdb_train::{TrainConfig, TrainedFold};
 
 use crate::scene::EvalScene;
-use crate::{Error, Result, spread_floor};
+use crate::{Result, spread_floor};
 
 fn stamp(ns: u64) -> Timestamp {
     Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
@@ -408,10 +408,7 @@ fn raw_image(t: u64, rgb: Vec<u8>) -> RawImage {
 /// `[n, 3, 64, 64]` in [0, 1] to HWC bytes per image.
 pub(crate) fn images_of(t: Tensor<4>) -> Result<Vec<Vec<u8>>> {
     let [n, _, h, w] = t.dims();
-    let v = t
-        .into_data()
-        .try_to_vec::<f32>()
-        .map_err(|e| Error::Model(format!("{e:?}")))?;
+    let v = rdb_train::host_floats(t)?;
     let plane = h * w;
     Ok((0..n)
         .map(|i| {

@@ -21,7 +21,7 @@ use rdb_models::{AgentLstm, AgentLstmConfig, InfoVae, InfoVaeConfig, MdnRnn, Mdn
 pub use cache::{Outcome, StageReport};
 pub use config::{BConfig, BInputs, DConfig, EvalConfig, OptimConfig, RConfig, Task, TrainConfig};
 pub use data::{SceneTables, agents_vector, frames_tensor};
-pub use stages::{encode_all, weights_sha256};
+pub use stages::{encode_all, host_floats, weights_sha256};
 
 /// A failure of training, naming the stage, file or setting.
 #[derive(Debug, thiserror::Error)]

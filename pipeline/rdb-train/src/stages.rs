@@ -124,7 +124,7 @@ pub(crate) fn fit_r(
 }
 
 /// A tensor's values on the host, flattened.
-fn floats<const N: usize>(x: Tensor<N>) -> Result<Vec<f32>> {
+pub fn host_floats<const N: usize>(x: Tensor<N>) -> Result<Vec<f32>> {
     x.into_data()
         .try_to_vec::<f32>()
         .map_err(|e| Error::Data(format!("{e:?}")))
@@ -137,7 +137,7 @@ pub fn encode_all(r: &InfoVae, images: &[Vec<u8>], device: &Device) -> Result<Ve
         let batch: Vec<&[u8]> = chunk.iter().map(Vec::as_slice).collect();
         let (mu, _) = r.encode(data::frames_tensor(&batch, device));
         let [n, l] = mu.dims();
-        let flat = floats(mu)?;
+        let flat = host_floats(mu)?;
         out.extend((0..n).map(|i| flat[i * l..(i + 1) * l].to_vec()));
     }
     Ok(out)
@@ -261,11 +261,11 @@ pub(crate) fn b_windows(
         let (z, agents) = d_batch(chunk, d, t + 1, device);
         let z_in = z.narrow(1, 0, t);
         let h = if hidden {
-            floats(frozen.forward(z_in.clone(), agents, None).1)?
+            host_floats(frozen.forward(z_in.clone(), agents, None).1)?
         } else {
             Vec::new()
         };
-        let l = floats(z_in)?;
+        let l = host_floats(z_in)?;
         let (l_per, h_per) = (l.len() / chunk.len(), h.len() / chunk.len());
         for (i, w) in chunk.iter().enumerate() {
             out.push(BWindow {
