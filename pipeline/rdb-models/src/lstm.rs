@@ -9,7 +9,10 @@
 //! Multiplying every step's input by the gates' input weights at once
 //! made D's training step 13 % faster but B's 45 % slower (the backward
 //! pass of each step's slice of the product fills a zero tensor of the
-//! whole sequence), so the input products stay per step.
+//! whole sequence), so the input products stay per step. Fusing the four
+//! gates into two products a step (weights concatenated, output chunked)
+//! made D's step 25 % slower and B's 18 % slower, by the same backward
+//! pass of each chunk, so each gate keeps its own products.
 
 use burn::nn::{Lstm, LstmState};
 use burn::prelude::*;
