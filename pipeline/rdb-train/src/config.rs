@@ -15,7 +15,8 @@ pub struct TrainConfig {
     pub seed: u64,
     /// The scenes of the leave-one-out folds (frame and agent tables of these names).
     pub scenes: Vec<String>,
-    /// Training window: `seq_len` steps, each predicting the next frame.
+    /// D's training window: `seq_len` steps, each predicting the next frame
+    /// (B's is `b.seq_len`).
     pub seq_len: usize,
     /// Agent slots of D's conditioning vector.
     pub max_agents: usize,
@@ -136,6 +137,11 @@ pub struct BConfig {
     /// Optimisation.
     #[serde(flatten)]
     pub optim: OptimConfig,
+    /// B's training window in steps. A rollout runs B over the observed and
+    /// the predicted steps (16 or 20), longer than D's `seq_len`. Last, so
+    /// that the stage keys of B from before it was a setting still hold.
+    #[serde(default = "BConfig::paper_seq_len")]
+    pub seq_len: usize,
 }
 
 impl Default for TrainConfig {
@@ -194,6 +200,7 @@ impl Default for TrainConfig {
                     batch: 16,
                     lr: 3e-3,
                 },
+                seq_len: BConfig::paper_seq_len(),
             },
             ablations: ["s", "s,l", "s,h"].map(String::from).to_vec(),
             eval: EvalConfig {
@@ -265,6 +272,11 @@ impl BConfig {
     /// Parses `inputs`.
     pub fn parsed_inputs(&self) -> Result<BInputs> {
         BInputs::parse(&self.inputs)
+    }
+
+    /// The paper's training window, 8 steps.
+    fn paper_seq_len() -> usize {
+        8
     }
 
     /// The settings of the B that reads `inputs`. B(s) has no scene
@@ -386,9 +398,12 @@ impl TrainConfig {
                 config.b.scene_dropout
             )));
         }
-        if !(0.0..=1.0).contains(&config.adapt_fraction) || config.seq_len == 0 {
+        if !(0.0..=1.0).contains(&config.adapt_fraction)
+            || config.seq_len == 0
+            || config.b.seq_len == 0
+        {
             return Err(Error::Config(
-                "adapt_fraction must be in [0, 1] and seq_len positive".to_string(),
+                "adapt_fraction must be in [0, 1] and seq_len and b.seq_len positive".to_string(),
             ));
         }
         Ok(config)
@@ -480,6 +495,16 @@ mod tests {
         let c = TrainConfig::default();
         let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
         assert_eq!(back, c);
+    }
+
+    #[test]
+    fn b_seq_len_ends_b_section_as_the_stage_keys_before_it_had_it() {
+        // B's stage key hashed its section with `seq_len = 8` appended.
+        let b = toml::to_string(&TrainConfig::default().b).unwrap();
+        assert!(b.ends_with("lr = 0.003\nseq_len = 8\n"), "{b}");
+        let c = TrainConfig::load(Task::Crowd, None, &["b.seq_len=20".into()]).unwrap();
+        assert_eq!((c.seq_len, c.b.seq_len), (8, 20));
+        assert!(TrainConfig::load(Task::Crowd, None, &["b.seq_len=0".into()]).is_err());
     }
 
     #[test]

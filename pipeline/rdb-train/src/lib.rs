@@ -358,11 +358,7 @@ fn train(
         .iter()
         .enumerate()
         .map(|(i, v)| {
-            let b_section = format!(
-                "{}seq_len = {}\n",
-                section(&config.b.for_inputs(*v)),
-                config.seq_len
-            );
+            let b_section = section(&config.b.for_inputs(*v));
             let key = cache::stage_key(
                 STAGES[3],
                 CODE_VERSION[3],
@@ -412,6 +408,7 @@ fn train(
     let b_data = stages::DData {
         scenes: train,
         latents: &latents[..latents.len().min(train.len())],
+        seq_len: config.b.seq_len,
         ..d_data
     };
     let d_optim = AdamConfig::new()
@@ -469,7 +466,7 @@ fn train(
             b_init,
             &b_windows,
             inputs,
-            config.seq_len,
+            config.b.seq_len,
         )?;
         reports.push(report);
         bs.push((inputs, b.valid()));
@@ -579,7 +576,7 @@ pub fn test_scores(
     let data = stages::DData {
         scenes: std::slice::from_ref(&test),
         latents: &latents,
-        seq_len: config.seq_len,
+        seq_len: config.b.seq_len,
         max_agents: config.max_agents,
         noise: models.d_noise,
     };
@@ -591,7 +588,7 @@ pub fn test_scores(
         .iter()
         .enumerate()
         .map(|(i, (inputs, b))| {
-            let scores = stages::b_scores(b, &windows, *inputs, config.seq_len, &device)?;
+            let scores = stages::b_scores(b, &windows, *inputs, config.b.seq_len, &device)?;
             Ok((b_stage_name(i, *inputs), scores))
         })
         .collect()
