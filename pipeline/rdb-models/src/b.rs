@@ -202,6 +202,70 @@ impl AgentLstm {
         self.scene.is_some()
     }
 
+    /// [`loss`](Self::loss) when the last `rollout` steps of each window
+    /// read B's own means instead of the true positions, as a rollout does:
+    /// each such step's target is the true next position seen from the
+    /// predicted current one, so the error B's means pile up is scored.
+    /// `rollout = 0` is the teacher-forced loss.
+    pub fn rollout_loss(
+        &self,
+        features: Tensor<3>,
+        scene: Option<Tensor<3>>,
+        next: Tensor<3>,
+        mask: Tensor<3>,
+        rollout: usize,
+    ) -> Tensor<1> {
+        let [agents, t, _] = features.dims();
+        let steps = |x: &Tensor<3>, from: usize, len: usize| x.clone().narrow(1, from, len);
+        let observe = t.saturating_sub(rollout).max(1);
+        let (g, mut state) = self.forward(
+            steps(&features, 0, observe),
+            scene.as_ref().map(|x| steps(x, 0, observe)),
+            None,
+        );
+        if observe == t {
+            return self.loss(&g, next, mask);
+        }
+        // Where each agent truly is one step after each step.
+        let truth = features.clone().narrow(2, 0, 2) + next.clone().div_scalar(OFFSET_SCALE);
+        let mut offset = steps(&g.mu, observe - 1, 1);
+        let mut position = steps(&features, observe - 1, 1).narrow(2, 0, 2)
+            + offset.clone().div_scalar(OFFSET_SCALE);
+        let had_previous = Tensor::ones([agents, 1, 1], &features.device());
+        let (mut mu, mut sigma, mut rho) = (vec![g.mu], vec![g.sigma], vec![g.rho]);
+        let mut targets = vec![steps(&next, 0, observe)];
+        for step in observe..t {
+            let input = Tensor::cat(vec![position.clone(), offset, had_previous.clone()], 2);
+            let (g, next_state) = self.forward(
+                input,
+                scene.as_ref().map(|x| steps(x, step, 1)),
+                Some(state),
+            );
+            state = next_state;
+            targets.push((steps(&truth, step, 1) - position.clone()).mul_scalar(OFFSET_SCALE));
+            offset = g.mu.clone();
+            position = position + offset.clone().div_scalar(OFFSET_SCALE);
+            mu.push(g.mu);
+            sigma.push(g.sigma);
+            rho.push(g.rho);
+        }
+        // A rolled step counts where the agent was there when the rollout began.
+        let began = steps(&mask, observe - 1, 1);
+        let mask = Tensor::cat(
+            vec![
+                steps(&mask, 0, observe),
+                steps(&mask, observe, t - observe) * began,
+            ],
+            1,
+        );
+        let g = Bivariate {
+            mu: Tensor::cat(mu, 1),
+            sigma: Tensor::cat(sigma, 1),
+            rho: Tensor::cat(rho, 1),
+        };
+        self.loss(&g, Tensor::cat(targets, 1), mask)
+    }
+
     /// Mean negative log-likelihood of the scaled displacements `next`
     /// `[agents, time, 2]` (see [`offset_target`]) over the
     /// (agent, step) pairs where `mask` `[agents, time, 1]` is 1: agents
@@ -286,6 +350,51 @@ mod tests {
         };
         assert_eq!(mu(&relative, at(0.2, 0.3)), mu(&relative, at(0.7, 0.9)));
         assert_ne!(mu(&plain, at(0.2, 0.3)), mu(&plain, at(0.7, 0.9)));
+    }
+
+    #[test]
+    fn rollout_loss_reads_only_the_observed_steps_and_the_truth_after_them() {
+        let device = crate::cpu_device();
+        let b = AgentLstmConfig::new(4).init(&device);
+        let random = |dims: [usize; 3], seed: u64| {
+            device.seed(seed);
+            Tensor::<3>::random(dims, Distribution::Uniform(-1.0, 1.0), &device)
+        };
+        let (features, scene, next) = (
+            random([3, 6, 5], 1),
+            random([3, 6, 4], 2),
+            random([3, 6, 2], 3),
+        );
+        let mask = Tensor::<3>::ones([3, 6, 1], &device);
+        let loss = |f: &Tensor<3>, n: &Tensor<3>, rollout| {
+            b.rollout_loss(
+                f.clone(),
+                Some(scene.clone()),
+                n.clone(),
+                mask.clone(),
+                rollout,
+            )
+            .into_scalar::<f32>()
+        };
+        let (g, _) = b.forward(features.clone(), Some(scene.clone()), None);
+        let forced = b.loss(&g, next.clone(), mask.clone()).into_scalar::<f32>();
+        assert_eq!(loss(&features, &next, 0), forced);
+        // The last 3 steps' inputs moved, their targets kept at the same
+        // true next positions: a rollout never reads them.
+        let shift = random([3, 6, 5], 4).narrow(1, 3, 3);
+        let moved = features.clone().slice_assign(
+            [0..3, 3..6, 0..5],
+            features.clone().narrow(1, 3, 3) + shift.clone(),
+        );
+        let kept = next.clone().slice_assign(
+            [0..3, 3..6, 0..2],
+            next.clone().narrow(1, 3, 3) - shift.narrow(2, 0, 2).mul_scalar(OFFSET_SCALE),
+        );
+        let rolled = loss(&features, &next, 3);
+        assert!((loss(&moved, &kept, 3) - rolled).abs() < 1e-4 * rolled.abs().max(1.0));
+        assert_ne!(rolled, forced);
+        // Where the agents truly go after the observed steps is scored.
+        assert_ne!(loss(&features, &kept, 3), rolled);
     }
 
     #[test]

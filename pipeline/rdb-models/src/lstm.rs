@@ -11,8 +11,8 @@
 //! pass of each step's slice of the product fills a zero tensor of the
 //! whole sequence), so the input products stay per step. Fusing the four
 //! gates into two products a step (weights concatenated, output chunked)
-//! made D's step 25 % slower and B's 18 % slower, by the same backward
-//! pass of each chunk, so each gate keeps its own products.
+//! made D's and B's steps slower, measured twice (README, "Training"), so
+//! each gate keeps its own products.
 
 use burn::nn::{Lstm, LstmState};
 use burn::prelude::*;

@@ -132,6 +132,11 @@ pub struct BConfig {
     /// Whether B reads the agent's displacements only, not its position.
     #[serde(default)]
     pub relative: bool,
+    /// In training, the last `rollout` steps of each window read B's own
+    /// means, as in a rollout, and are scored against the truth from where
+    /// B put the agent; 0 trains every step on the true positions.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rollout: usize,
     /// Gradient clipping by global norm.
     pub clip: f64,
     /// Optimisation.
@@ -194,6 +199,7 @@ impl Default for TrainConfig {
                 scene_dropout: 0.0,
                 scene_norm: false,
                 relative: false,
+                rollout: 0,
                 clip: 10.0,
                 optim: OptimConfig {
                     epochs: 6,
@@ -293,6 +299,12 @@ impl BConfig {
     }
 }
 
+/// Whether a count is zero: such settings stay out of the stage keys, so
+/// that adding them retrained nothing.
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
 /// A task's defaults: the crowd scenes, or the robot task's configurations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Task {
@@ -360,11 +372,9 @@ impl TrainConfig {
                     .and_then(toml::Value::as_table_mut)
                     .ok_or_else(|| Error::Config(format!("--set {set:?}: no section {part:?}")))?;
             }
-            let last = parts[parts.len() - 1];
-            if !node.contains_key(last) {
-                return Err(Error::Config(format!("--set {set:?}: no setting {key:?}")));
-            }
-            node.insert(last.to_string(), value);
+            // A setting the defaults leave out (an option unset) is not in
+            // the table: deserialising rejects the names that are no setting.
+            node.insert(parts[parts.len() - 1].to_string(), value);
         }
         let config: Self = table.try_into().map_err(|e| Error::Config(e.to_string()))?;
         config.b.parsed_inputs()?;
@@ -396,6 +406,12 @@ impl TrainConfig {
             return Err(Error::Config(format!(
                 "b.scene_dropout = {}: a probability in [0, 1)",
                 config.b.scene_dropout
+            )));
+        }
+        if config.b.rollout >= config.b.seq_len {
+            return Err(Error::Config(format!(
+                "b.rollout = {}: fewer than b.seq_len = {} steps, so B observes at least one",
+                config.b.rollout, config.b.seq_len
             )));
         }
         if !(0.0..=1.0).contains(&config.adapt_fraction)
@@ -451,6 +467,9 @@ mod tests {
             }
         );
         assert!(TrainConfig::load(Task::Crowd, None, &["r.epoch=2".into()]).is_err());
+        assert!(TrainConfig::load(Task::Crowd, None, &["b.epoch=2".into()]).is_err());
+        assert!(TrainConfig::load(Task::Crowd, None, &["eval.sample=2".into()]).is_err());
+        assert!(TrainConfig::load(Task::Crowd, None, &["sed=2".into()]).is_err());
         assert!(TrainConfig::load(Task::Crowd, None, &["b.inputs=x".into()]).is_err());
         assert!(TrainConfig::load(Task::Crowd, None, &["b.scene_dropout=1.0".into()]).is_err());
         assert!(TrainConfig::load(Task::Crowd, None, &["d.condition=positions".into()]).is_err());
@@ -505,6 +524,9 @@ mod tests {
         let c = TrainConfig::load(Task::Crowd, None, &["b.seq_len=20".into()]).unwrap();
         assert_eq!((c.seq_len, c.b.seq_len), (8, 20));
         assert!(TrainConfig::load(Task::Crowd, None, &["b.seq_len=0".into()]).is_err());
+        let rolled = TrainConfig::load(Task::Crowd, None, &["b.rollout=4".into()]).unwrap();
+        assert!(toml::to_string(&rolled.b).unwrap().contains("rollout = 4"));
+        assert!(TrainConfig::load(Task::Crowd, None, &["b.rollout=8".into()]).is_err());
     }
 
     #[test]

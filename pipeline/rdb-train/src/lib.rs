@@ -461,12 +461,11 @@ fn train(
                 device: &device,
                 seed: config.seed,
             },
-            &config.b.optim,
+            &config.b,
             b_optim,
             b_init,
             &b_windows,
             inputs,
-            config.b.seq_len,
         )?;
         reports.push(report);
         bs.push((inputs, b.valid()));

@@ -13,7 +13,7 @@ use rdb_models::{
 };
 
 use crate::cache::{Stage, StageReport, run};
-use crate::config::{BInputs, OptimConfig};
+use crate::config::{BConfig, BInputs, OptimConfig};
 use crate::data::{self, SceneTables, Window};
 use crate::{Error, Result};
 
@@ -281,24 +281,22 @@ pub(crate) fn b_windows(
 /// Trains B with D frozen, on every agent of each window.
 pub(crate) fn fit_b(
     ctx: &Run,
-    optim: &OptimConfig,
+    config: &BConfig,
     optimizer: AdamConfig,
     model: AgentLstm,
     windows: &[BWindow],
     inputs: BInputs,
-    seq_len: usize,
 ) -> Result<(AgentLstm, StageReport)> {
-    let t = seq_len;
+    let (t, rollout) = (config.seq_len, config.rollout);
     let usable: Vec<&BWindow> = windows.iter().filter(|w| w.has_agents()).collect();
     run(ctx.stage, ctx.force, model, optimizer.init(), |m, o, e| {
         if usable.is_empty() {
             return Err(Error::Data("no agents in the training windows".to_string()));
         }
-        epoch(ctx, optim, m, o, e, usable.len(), |m, chunk| {
+        epoch(ctx, &config.optim, m, o, e, usable.len(), |m, chunk| {
             let batch: Vec<&BWindow> = chunk.iter().map(|&k| usable[k]).collect();
             let (features, scene, next, mask) = b_batch(&batch, inputs, t, ctx.device);
-            let (g, _) = m.forward(features, scene, None);
-            Ok(m.loss(&g, next, mask))
+            Ok(m.rollout_loss(features, scene, next, mask, rollout))
         })
     })
 }
