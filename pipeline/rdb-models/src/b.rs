@@ -202,11 +202,12 @@ impl AgentLstm {
         self.scene.is_some()
     }
 
-    /// [`loss`](Self::loss) when the last `rollout` steps of each window
-    /// read B's own means instead of the true positions, as a rollout does:
-    /// each such step's target is the true next position seen from the
-    /// predicted current one, so the error B's means pile up is scored.
-    /// `rollout = 0` is the teacher-forced loss.
+    /// The teacher-forced [`loss`](Self::loss) plus the mean distance
+    /// (scaled, as the displacements) between where B's means put each
+    /// agent and where it is, over the last `rollout` steps of each window
+    /// run on B's own means as a rollout does. Only the means learn from
+    /// the drift they pile up; the Gaussians stay one-step, so sampled
+    /// rollouts keep their spread. `rollout = 0` is the plain loss.
     pub fn rollout_loss(
         &self,
         features: Tensor<3>,
@@ -215,55 +216,66 @@ impl AgentLstm {
         mask: Tensor<3>,
         rollout: usize,
     ) -> Tensor<1> {
-        let [agents, t, _] = features.dims();
-        let steps = |x: &Tensor<3>, from: usize, len: usize| x.clone().narrow(1, from, len);
+        let t = features.dims()[1];
         let observe = t.saturating_sub(rollout).max(1);
-        let (g, mut state) = self.forward(
+        let steps = |x: &Tensor<3>, from: usize, len: usize| x.clone().narrow(1, from, len);
+        let later = |x: &Tensor<3>| steps(x, observe, t - observe);
+        let (observed, state) = self.forward(
             steps(&features, 0, observe),
             scene.as_ref().map(|x| steps(x, 0, observe)),
             None,
         );
         if observe == t {
-            return self.loss(&g, next, mask);
+            return self.loss(&observed, next, mask);
         }
-        // Where each agent truly is one step after each step.
-        let truth = features.clone().narrow(2, 0, 2) + next.clone().div_scalar(OFFSET_SCALE);
-        let mut offset = steps(&g.mu, observe - 1, 1);
-        let mut position = steps(&features, observe - 1, 1).narrow(2, 0, 2)
+        let scene_later = scene.as_ref().map(later);
+        let (rest, _) = self.forward(later(&features), scene_later.clone(), Some(state.clone()));
+        // Where each agent truly is one step after each later step.
+        let truth = (features.clone().narrow(2, 0, 2) + next.clone().div_scalar(OFFSET_SCALE))
+            .narrow(1, observe, t - observe);
+        let offset = steps(&observed.mu, observe - 1, 1);
+        let start = steps(&features, observe - 1, 1).narrow(2, 0, 2)
             + offset.clone().div_scalar(OFFSET_SCALE);
-        let had_previous = Tensor::ones([agents, 1, 1], &features.device());
-        let (mut mu, mut sigma, mut rho) = (vec![g.mu], vec![g.sigma], vec![g.rho]);
-        let mut targets = vec![steps(&next, 0, observe)];
-        for step in observe..t {
-            let input = Tensor::cat(vec![position.clone(), offset, had_previous.clone()], 2);
-            let (g, next_state) = self.forward(
-                input,
-                scene.as_ref().map(|x| steps(x, step, 1)),
-                Some(state),
-            );
-            state = next_state;
-            targets.push((steps(&truth, step, 1) - position.clone()).mul_scalar(OFFSET_SCALE));
-            offset = g.mu.clone();
-            position = position + offset.clone().div_scalar(OFFSET_SCALE);
-            mu.push(g.mu);
-            sigma.push(g.sigma);
-            rho.push(g.rho);
-        }
-        // A rolled step counts where the agent was there when the rollout began.
-        let began = steps(&mask, observe - 1, 1);
-        let mask = Tensor::cat(
-            vec![
-                steps(&mask, 0, observe),
-                steps(&mask, observe, t - observe) * began,
-            ],
-            1,
-        );
-        let g = Bivariate {
-            mu: Tensor::cat(mu, 1),
-            sigma: Tensor::cat(sigma, 1),
-            rho: Tensor::cat(rho, 1),
+        let misses = self.mean_path_misses(start, offset, state, scene_later, truth);
+        // A later step counts where the agent was there when the path began
+        // and is there at both ends of the step.
+        let scored = later(&mask) * steps(&mask, observe - 1, 1);
+        let drift = (misses * scored.clone()).sum() / scored.sum().clamp_min(1.0);
+        let forced = Bivariate {
+            mu: Tensor::cat(vec![observed.mu, rest.mu], 1),
+            sigma: Tensor::cat(vec![observed.sigma, rest.sigma], 1),
+            rho: Tensor::cat(vec![observed.rho, rest.rho], 1),
         };
-        self.loss(&g, Tensor::cat(targets, 1), mask)
+        self.loss(&forced, next, mask) + drift
+    }
+
+    /// B run on its own means from `position` (reached by the scaled
+    /// `offset`) and LSTM `state`, one step per row of `scene`: the scaled
+    /// distance `[agents, steps, 1]` from each step's end to `truth`.
+    fn mean_path_misses(
+        &self,
+        mut position: Tensor<3>,
+        mut offset: Tensor<3>,
+        mut state: LstmState<2>,
+        scene: Option<Tensor<3>>,
+        truth: Tensor<3>,
+    ) -> Tensor<3> {
+        let [agents, len, _] = truth.dims();
+        let had_previous = Tensor::ones([agents, 1, 1], &truth.device());
+        let mut misses = Vec::with_capacity(len);
+        for step in 0..len {
+            let input = Tensor::cat(vec![position.clone(), offset, had_previous.clone()], 2);
+            let row = scene.as_ref().map(|x| x.clone().narrow(1, step, 1));
+            let (g, next_state) = self.forward(input, row, Some(state));
+            state = next_state;
+            offset = g.mu;
+            position = position + offset.clone().div_scalar(OFFSET_SCALE);
+            let miss =
+                (truth.clone().narrow(1, step, 1) - position.clone()).mul_scalar(OFFSET_SCALE);
+            // The small floor keeps the distance's gradient finite at zero.
+            misses.push(miss.powi_scalar(2).sum_dim(2).add_scalar(1e-6).sqrt());
+        }
+        Tensor::cat(misses, 1)
     }
 
     /// Mean negative log-likelihood of the scaled displacements `next`
@@ -353,7 +365,7 @@ mod tests {
     }
 
     #[test]
-    fn rollout_loss_reads_only_the_observed_steps_and_the_truth_after_them() {
+    fn rollout_drift_reads_only_the_observed_steps_and_the_truth_after_them() {
         let device = crate::cpu_device();
         let b = AgentLstmConfig::new(4).init(&device);
         let random = |dims: [usize; 3], seed: u64| {
@@ -366,6 +378,10 @@ mod tests {
             random([3, 6, 2], 3),
         );
         let mask = Tensor::<3>::ones([3, 6, 1], &device);
+        let forced = |f: &Tensor<3>, n: &Tensor<3>| {
+            let (g, _) = b.forward(f.clone(), Some(scene.clone()), None);
+            b.loss(&g, n.clone(), mask.clone()).into_scalar::<f32>()
+        };
         let loss = |f: &Tensor<3>, n: &Tensor<3>, rollout| {
             b.rollout_loss(
                 f.clone(),
@@ -376,11 +392,10 @@ mod tests {
             )
             .into_scalar::<f32>()
         };
-        let (g, _) = b.forward(features.clone(), Some(scene.clone()), None);
-        let forced = b.loss(&g, next.clone(), mask.clone()).into_scalar::<f32>();
-        assert_eq!(loss(&features, &next, 0), forced);
+        assert_eq!(loss(&features, &next, 0), forced(&features, &next));
+        let drift = |f: &Tensor<3>, n: &Tensor<3>| loss(f, n, 3) - forced(f, n);
         // The last 3 steps' inputs moved, their targets kept at the same
-        // true next positions: a rollout never reads them.
+        // true next positions: B's mean path never reads them.
         let shift = random([3, 6, 5], 4).narrow(1, 3, 3);
         let moved = features.clone().slice_assign(
             [0..3, 3..6, 0..5],
@@ -390,11 +405,11 @@ mod tests {
             [0..3, 3..6, 0..2],
             next.clone().narrow(1, 3, 3) - shift.narrow(2, 0, 2).mul_scalar(OFFSET_SCALE),
         );
-        let rolled = loss(&features, &next, 3);
-        assert!((loss(&moved, &kept, 3) - rolled).abs() < 1e-4 * rolled.abs().max(1.0));
-        assert_ne!(rolled, forced);
+        let d = drift(&features, &next);
+        assert!(d > 0.0);
+        assert!((drift(&moved, &kept) - d).abs() < 1e-3 * d.max(1.0), "{d}");
         // Where the agents truly go after the observed steps is scored.
-        assert_ne!(loss(&features, &kept, 3), rolled);
+        assert!((drift(&features, &kept) - d).abs() > 1e-2);
     }
 
     #[test]

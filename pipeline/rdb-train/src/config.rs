@@ -132,9 +132,9 @@ pub struct BConfig {
     /// Whether B reads the agent's displacements only, not its position.
     #[serde(default)]
     pub relative: bool,
-    /// In training, the last `rollout` steps of each window read B's own
-    /// means, as in a rollout, and are scored against the truth from where
-    /// B put the agent; 0 trains every step on the true positions.
+    /// In training, B also runs the last `rollout` steps of each window on
+    /// its own means, as a rollout does, and adds their mean distance from
+    /// the true positions to its loss; 0 trains on the true positions only.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub rollout: usize,
     /// Gradient clipping by global norm.
