@@ -358,6 +358,8 @@ fn losses(path: &Path, fold: &str, stages: &[StageReport]) -> Result<()> {
                 .x_desc("epoch")
                 .y_labels(5)
                 .x_labels(l.len().min(10))
+                // Epochs are counts: "2", not "2.0".
+                .x_label_formatter(&|x| format!("{x:.0}"))
                 .draw()
                 .map_err(s)?;
             let pts: Vec<(f64, f64)> = l
@@ -386,4 +388,43 @@ fn read_losses(path: &PathBuf) -> Vec<f64> {
                 .collect()
         })
         .unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn losses_draws_every_stage_with_a_loss_curve() {
+        let dir = tempfile::tempdir().unwrap();
+        let stage = |name: &str, losses: &[f64]| {
+            let stage_dir = dir.path().join(name);
+            std::fs::create_dir_all(&stage_dir).unwrap();
+            let rows: String = losses
+                .iter()
+                .enumerate()
+                .map(|(i, l)| format!("{},{l}\n", i + 1))
+                .collect();
+            std::fs::write(stage_dir.join("losses.csv"), format!("epoch,loss\n{rows}")).unwrap();
+            StageReport {
+                stage: name.to_string(),
+                outcome: rdb_train::Outcome::Trained,
+                key: String::new(),
+                dir: stage_dir,
+                epochs: losses.len(),
+                final_loss: *losses.last().unwrap(),
+                seconds: 0.0,
+            }
+        };
+        let stages = [
+            stage("r", &[400.0, 55.0, 35.0, 30.0]),
+            stage("r_adapt", &[750.0, 280.0]),
+            stage("b", &[1.7, 1.0, 0.9, 0.85, 0.8, 0.74]),
+        ];
+        let png_path = dir.path().join("losses.png");
+        losses(&png_path, "test", &stages).unwrap();
+        let image = image::open(&png_path).unwrap();
+        // Four columns at most, one row here.
+        assert_eq!((image.width(), image.height()), (3 * 330, 260 + 30));
+    }
 }
