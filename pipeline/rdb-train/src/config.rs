@@ -408,12 +408,6 @@ impl TrainConfig {
                 config.b.scene_dropout
             )));
         }
-        if config.b.rollout >= config.b.seq_len {
-            return Err(Error::Config(format!(
-                "b.rollout = {}: fewer than b.seq_len = {} steps, so B observes at least one",
-                config.b.rollout, config.b.seq_len
-            )));
-        }
         if !(0.0..=1.0).contains(&config.adapt_fraction)
             || config.seq_len == 0
             || config.b.seq_len == 0
@@ -421,6 +415,12 @@ impl TrainConfig {
             return Err(Error::Config(
                 "adapt_fraction must be in [0, 1] and seq_len and b.seq_len positive".to_string(),
             ));
+        }
+        if config.b.rollout >= config.b.seq_len {
+            return Err(Error::Config(format!(
+                "b.rollout = {}: must be fewer than b.seq_len = {} steps, so B observes at least one",
+                config.b.rollout, config.b.seq_len
+            )));
         }
         Ok(config)
     }
