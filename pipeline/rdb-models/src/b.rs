@@ -31,6 +31,14 @@ pub fn agent_features(previous: Option<[f32; 2]>, current: [f32; 2]) -> [f32; AG
     }
 }
 
+/// [`agent_features`] of agents `[agents, 1, 2]` that reached `position`
+/// by the scaled `offset`, on the device: the input of a step B takes from
+/// its own prediction.
+fn features_after(position: Tensor<3>, offset: Tensor<3>) -> Tensor<3> {
+    let had_previous = Tensor::ones([position.dims()[0], 1, 1], &position.device());
+    Tensor::cat(vec![position, offset, had_previous], 2)
+}
+
 /// B's target: the scaled displacement from `current` to `next`.
 pub fn offset_target(current: [f32; 2], next: [f32; 2]) -> [f32; 2] {
     [
@@ -260,11 +268,10 @@ impl AgentLstm {
         scene: Option<Tensor<3>>,
         truth: Tensor<3>,
     ) -> Tensor<3> {
-        let [agents, len, _] = truth.dims();
-        let had_previous = Tensor::ones([agents, 1, 1], &truth.device());
+        let len = truth.dims()[1];
         let mut misses = Vec::with_capacity(len);
         for step in 0..len {
-            let input = Tensor::cat(vec![position.clone(), offset, had_previous.clone()], 2);
+            let input = features_after(position.clone(), offset);
             let row = scene.as_ref().map(|x| x.clone().narrow(1, step, 1));
             let (g, next_state) = self.forward(input, row, Some(state));
             state = next_state;
