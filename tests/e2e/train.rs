@@ -197,9 +197,11 @@ fn train_caches_retrains_downstream_and_repeats_its_weights() {
         "{own} {other}"
     );
 
-    // Same seed, same weights, in another checkpoint folder.
+    // Same seed, same weights, in another checkpoint folder, where B trains
+    // side by side with two ablation variants instead of alone.
     let ck2 = tmp.path().join("ck2");
-    train(&tables, &ck2, &[]);
+    let out = train(&tables, &ck2, &["--set", r#"ablations=["s", "s,h"]"#]);
+    assert_eq!(outcome(&out, "b_s_h"), "trained", "{out}");
     for stage in ["r", "r_adapt", "d", "b"] {
         assert!(
             final_weights(&ck, stage) == final_weights(&ck2, stage),

@@ -1,8 +1,9 @@
 //! Progress bars and summary tables shared by the commands.
 
+use std::collections::HashMap;
 use std::sync::Mutex;
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use rdb_train::{Reporter, StageReport};
 
 /// A bar over `n` items of work, hidden when stderr is not a terminal.
@@ -54,37 +55,40 @@ pub(crate) fn print_table(header: &[&str], rows: &[Vec<String>]) {
     }
 }
 
-/// Draws one bar per training stage (over its remaining batches) and one
-/// per model predicted by `rdb report` (over its windows).
+/// Draws one bar per training stage (over its remaining batches; B's
+/// stages train two at a time, so their bars stack) and one per model
+/// predicted by `rdb report` (over its windows).
 #[derive(Default)]
 pub(crate) struct StageBars {
+    bars: MultiProgress,
+    stages: Mutex<HashMap<String, ProgressBar>>,
     current: Mutex<Option<ProgressBar>>,
 }
 
 impl Reporter for StageBars {
     fn stage_started(&self, stage: &str, epochs: usize, batches: usize, first_epoch: usize) {
         let remaining = (epochs - first_epoch.min(epochs)) * batches;
-        let b = bar(remaining, stage);
+        let b = self.bars.add(bar(remaining, stage));
         if remaining == 0 {
             b.finish_and_clear();
         }
-        if let Ok(mut c) = self.current.lock() {
-            *c = Some(b);
+        if let Ok(mut s) = self.stages.lock() {
+            s.insert(stage.to_string(), b);
         }
     }
 
-    fn batch_done(&self, _stage: &str, epoch: usize, loss: f64) {
-        if let Ok(c) = self.current.lock()
-            && let Some(b) = c.as_ref()
+    fn batch_done(&self, stage: &str, epoch: usize, loss: f64) {
+        if let Ok(s) = self.stages.lock()
+            && let Some(b) = s.get(stage)
         {
             b.inc(1);
             b.set_message(format!("epoch {} loss {loss:.4}", epoch + 1));
         }
     }
 
-    fn stage_done(&self, _report: &StageReport) {
-        if let Ok(mut c) = self.current.lock()
-            && let Some(b) = c.take()
+    fn stage_done(&self, report: &StageReport) {
+        if let Ok(mut s) = self.stages.lock()
+            && let Some(b) = s.remove(&report.stage)
         {
             b.finish_and_clear();
         }

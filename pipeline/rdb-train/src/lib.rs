@@ -446,29 +446,51 @@ fn train(
         let hidden = to_train.iter().any(|v| v.hidden);
         stages::b_windows(&b_data, &d_valid, hidden, &plain)?
     };
+    // Every B's initial weights are drawn first, in order, from the
+    // device's generator (one per process, shared by every thread).
+    let b_trained_windows = b_windows.iter().filter(|w| w.has_agents()).count();
+    let b_jobs: Vec<(BInputs, cache::Stage, AgentLstm)> = variants
+        .into_iter()
+        .zip(b_stages)
+        .map(|(inputs, mut b_stage)| {
+            b_stage.batches = stages::batches(b_trained_windows, config.b.optim.batch);
+            stages::seed_init(&device, config.seed, STAGES[3]);
+            (inputs, b_stage, b_config(config, inputs).init(&device))
+        })
+        .collect();
+    // The B stages are independent given D, and one B's products are too
+    // small to keep both cores busy, so two train side by side. Training
+    // draws from that shared generator only for `b.scene_dropout`, and
+    // then they take turns, so that the same seed gives the same weights.
+    let side_by_side = if config.b.scene_dropout > 0.0 { 1 } else { 2 };
+    let b_trained = stages::run_longest_first(
+        b_jobs,
+        side_by_side,
+        |(inputs, _, _)| (inputs.hidden, inputs.latent),
+        |(inputs, b_stage, b_init)| {
+            let b_optim = AdamConfig::new()
+                .with_grad_clipping(Some(GradientClippingConfig::Norm(config.b.clip as f32)));
+            stages::fit_b(
+                &stages::Run {
+                    stage: &b_stage,
+                    force: forced(3),
+                    device: &device,
+                    seed: config.seed,
+                },
+                &config.b,
+                b_optim,
+                b_init,
+                &b_windows,
+                inputs,
+            )
+            .map(|(b, report)| (inputs, b.valid(), report))
+        },
+    );
     let mut bs = Vec::new();
-    for (inputs, mut b_stage) in variants.into_iter().zip(b_stages) {
-        let b_trained_windows = b_windows.iter().filter(|w| w.has_agents()).count();
-        b_stage.batches = stages::batches(b_trained_windows, config.b.optim.batch);
-        stages::seed_init(&device, config.seed, STAGES[3]);
-        let b_init = b_config(config, inputs).init(&device);
-        let b_optim = AdamConfig::new()
-            .with_grad_clipping(Some(GradientClippingConfig::Norm(config.b.clip as f32)));
-        let (b, report) = stages::fit_b(
-            &stages::Run {
-                stage: &b_stage,
-                force: forced(3),
-                device: &device,
-                seed: config.seed,
-            },
-            &config.b,
-            b_optim,
-            b_init,
-            &b_windows,
-            inputs,
-        )?;
+    for trained in b_trained {
+        let (inputs, b, report) = trained?;
         reports.push(report);
-        bs.push((inputs, b.valid()));
+        bs.push((inputs, b));
     }
 
     // D adapted to the test scene: its frames as the adapted R encodes them

@@ -1,6 +1,8 @@
 //! The training loop of each stage, one explicit loop per module (their
 //! losses are custom: MMD, mixture and bivariate negative log-likelihoods).
 
+use std::sync::Mutex;
+
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
@@ -62,6 +64,38 @@ pub(crate) struct Run<'a> {
     pub(crate) force: bool,
     pub(crate) device: &'a Device,
     pub(crate) seed: u64,
+}
+
+/// Runs `work` on every job, `threads` at a time, starting the costliest
+/// first (by `cost`, highest first) so that the last to finish is a short
+/// one; the results come back in the jobs' order.
+pub(crate) fn run_longest_first<J: Send, R: Send, C: Ord>(
+    jobs: Vec<J>,
+    threads: usize,
+    cost: impl Fn(&J) -> C,
+    work: impl Fn(J) -> R + Sync,
+) -> Vec<R> {
+    let mut queue: Vec<(usize, J)> = jobs.into_iter().enumerate().collect();
+    // Popped from the back: the costliest, and of equal costs the first.
+    queue.sort_by_key(|(i, j)| (cost(j), std::cmp::Reverse(*i)));
+    let n = queue.len();
+    let queue = Mutex::new(queue);
+    let done = Mutex::new(Vec::with_capacity(n));
+    std::thread::scope(|scope| {
+        for _ in 0..threads.clamp(1, n.max(1)) {
+            scope.spawn(|| {
+                loop {
+                    let next = queue.lock().unwrap_or_else(|e| e.into_inner()).pop();
+                    let Some((i, job)) = next else { break };
+                    let r = work(job);
+                    done.lock().unwrap_or_else(|e| e.into_inner()).push((i, r));
+                }
+            });
+        }
+    });
+    let mut done = done.into_inner().unwrap_or_else(|e| e.into_inner());
+    done.sort_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, r)| r).collect()
 }
 
 /// One epoch of any stage: reseed from (seed, stage, epoch), shuffle the
@@ -408,6 +442,25 @@ pub fn weights_sha256<M: Module>(model: &M) -> String {
 mod tests {
     use super::*;
     use rdb_models::AgentLstmConfig;
+
+    #[test]
+    fn longest_first_starts_the_costliest_and_keeps_the_jobs_order() {
+        let started = Mutex::new(Vec::new());
+        let out = run_longest_first(
+            vec![(0, 1), (1, 3), (2, 2), (3, 3)],
+            1,
+            |&(_, cost)| cost,
+            |(job, cost)| {
+                started.lock().unwrap().push(job);
+                job * 10 + cost
+            },
+        );
+        assert_eq!(started.into_inner().unwrap(), vec![1, 3, 2, 0]);
+        assert_eq!(out, vec![1, 13, 22, 33]);
+        // Two at a time, every job runs once and the order still holds.
+        let out = run_longest_first((0..7).collect(), 2, |&j| j % 3, |j| j * j);
+        assert_eq!(out, (0..7).map(|j| j * j).collect::<Vec<_>>());
+    }
 
     /// `windows` windows of `t + 1` steps, agent counts cycling 0 to 2, one
     /// agent missing its last step, so chunks differ in what they score; a
