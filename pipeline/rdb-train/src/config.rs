@@ -199,7 +199,7 @@ impl Default for TrainConfig {
                 scene_dropout: 0.0,
                 scene_norm: false,
                 relative: false,
-                rollout: 0,
+                rollout: 4,
                 clip: 10.0,
                 optim: OptimConfig {
                     epochs: 6,
@@ -524,17 +524,20 @@ mod tests {
         let c = TrainConfig::load(Task::Crowd, None, &["b.seq_len=20".into()]).unwrap();
         assert_eq!((c.seq_len, c.b.seq_len), (8, 20));
         assert!(TrainConfig::load(Task::Crowd, None, &["b.seq_len=0".into()]).is_err());
-        let rolled = TrainConfig::load(Task::Crowd, None, &["b.rollout=4".into()]).unwrap();
-        assert!(toml::to_string(&rolled.b).unwrap().contains("rollout = 4"));
+        assert!(b.contains("\nrollout = 4\n"), "{b}");
+        // Off, the setting leaves the section as it was before it existed.
+        let plain = TrainConfig::load(Task::Crowd, None, &["b.rollout=0".into()]).unwrap();
+        assert!(!toml::to_string(&plain.b).unwrap().contains("rollout"));
         assert!(TrainConfig::load(Task::Crowd, None, &["b.rollout=8".into()]).is_err());
     }
 
     #[test]
-    fn robot_task_changes_scenes_latent_and_slots_only() {
+    fn robot_task_changes_scenes_latent_slots_and_rollout_only() {
         let c = TrainConfig::load(Task::Robot, None, &["r.epochs=1".into()]).unwrap();
         assert_eq!(c.scenes.last().map(String::as_str), Some("robot_acw"));
         assert_eq!((c.r.latent, c.max_agents, c.r.optim.epochs), (32, 1, 1));
         assert_eq!(c.ablations, vec!["s".to_string()]);
+        assert_eq!(c.b.rollout, 0);
         assert_eq!(c.d, TrainConfig::default().d);
         assert!(Task::parse("boat").is_err());
     }
