@@ -215,7 +215,8 @@ impl AgentLstm {
     /// agent and where it is, over the last `rollout` steps of each window
     /// run on B's own means as a rollout does. Only the means learn from
     /// the drift they pile up; the Gaussians stay one-step, so sampled
-    /// rollouts keep their spread. `rollout = 0` is the plain loss.
+    /// rollouts keep their spread. `rollout = 0` is the plain loss; the
+    /// distance counts `weight` times against the NLL.
     pub fn rollout_loss(
         &self,
         features: Tensor<3>,
@@ -223,6 +224,7 @@ impl AgentLstm {
         next: Tensor<3>,
         mask: Tensor<3>,
         rollout: usize,
+        weight: f64,
     ) -> Tensor<1> {
         let t = features.dims()[1];
         let observe = t.saturating_sub(rollout).max(1);
@@ -254,7 +256,7 @@ impl AgentLstm {
             sigma: Tensor::cat(vec![observed.sigma, rest.sigma], 1),
             rho: Tensor::cat(vec![observed.rho, rest.rho], 1),
         };
-        self.loss(&forced, next, mask) + drift
+        self.loss(&forced, next, mask) + drift.mul_scalar(weight)
     }
 
     /// B run on its own means from `position` (reached by the scaled
@@ -396,6 +398,7 @@ mod tests {
                 n.clone(),
                 mask.clone(),
                 rollout,
+                1.0,
             )
             .into_scalar::<f32>()
         };

@@ -137,6 +137,9 @@ pub struct BConfig {
     /// the true positions to its loss; 0 trains on the true positions only.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub rollout: usize,
+    /// How much the rolled path's distance counts against the NLL.
+    #[serde(default = "BConfig::unit", skip_serializing_if = "is_unit")]
+    pub rollout_weight: f64,
     /// Gradient clipping by global norm.
     pub clip: f64,
     /// Optimisation.
@@ -200,6 +203,7 @@ impl Default for TrainConfig {
                 scene_norm: false,
                 relative: false,
                 rollout: 4,
+                rollout_weight: 1.0,
                 clip: 10.0,
                 optim: OptimConfig {
                     epochs: 6,
@@ -285,6 +289,10 @@ impl BConfig {
         8
     }
 
+    fn unit() -> f64 {
+        1.0
+    }
+
     /// The settings of the B that reads `inputs`. B(s) has no scene
     /// embedding, so the embedding's settings stay at their defaults there
     /// and changing them never retrains it.
@@ -303,6 +311,11 @@ impl BConfig {
 /// that adding them retrained nothing.
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+/// Whether a weight is one, the value before it was a setting.
+fn is_unit(w: &f64) -> bool {
+    *w == 1.0
 }
 
 /// A task's defaults: the crowd scenes, or the robot task's configurations.
@@ -422,6 +435,12 @@ impl TrainConfig {
                 config.b.rollout, config.b.seq_len
             )));
         }
+        if !(config.b.rollout_weight >= 0.0 && config.b.rollout_weight.is_finite()) {
+            return Err(Error::Config(format!(
+                "b.rollout_weight = {}: must be a finite weight, 0 or more",
+                config.b.rollout_weight
+            )));
+        }
         Ok(config)
     }
 
@@ -528,6 +547,14 @@ mod tests {
         // Off, the setting leaves the section as it was before it existed.
         let plain = TrainConfig::load(Task::Crowd, None, &["b.rollout=0".into()]).unwrap();
         assert!(!toml::to_string(&plain.b).unwrap().contains("rollout"));
+        let weighted = TrainConfig::load(Task::Crowd, None, &["b.rollout_weight=0.5".into()]);
+        assert!(
+            toml::to_string(&weighted.unwrap().b)
+                .unwrap()
+                .contains("rollout_weight = 0.5")
+        );
+        assert!(!b.contains("rollout_weight"), "{b}");
+        assert!(TrainConfig::load(Task::Crowd, None, &["b.rollout_weight=-1.0".into()]).is_err());
         assert!(TrainConfig::load(Task::Crowd, None, &["b.rollout=8".into()]).is_err());
     }
 

@@ -321,7 +321,7 @@ pub(crate) fn fit_b(
     windows: &[BWindow],
     inputs: BInputs,
 ) -> Result<(AgentLstm, StageReport)> {
-    let (t, rollout) = (config.seq_len, config.rollout);
+    let (t, rollout, weight) = (config.seq_len, config.rollout, config.rollout_weight);
     let usable: Vec<&BWindow> = windows.iter().filter(|w| w.has_agents()).collect();
     run(ctx.stage, ctx.force, model, optimizer.init(), |m, o, e| {
         if usable.is_empty() {
@@ -330,7 +330,7 @@ pub(crate) fn fit_b(
         epoch(ctx, &config.optim, m, o, e, usable.len(), |m, chunk| {
             let batch: Vec<&BWindow> = chunk.iter().map(|&k| usable[k]).collect();
             let (features, scene, next, mask) = b_batch(&batch, inputs, t, ctx.device);
-            Ok(m.rollout_loss(features, scene, next, mask, rollout))
+            Ok(m.rollout_loss(features, scene, next, mask, rollout, weight))
         })
     })
 }
