@@ -446,8 +446,6 @@ fn train(
         let hidden = to_train.iter().any(|v| v.hidden);
         stages::b_windows(&b_data, &d_valid, hidden, &plain)?
     };
-    // Every B's initial weights are drawn first, in order, from the
-    // device's generator (one per process, shared by every thread).
     let b_trained_windows = b_windows.iter().filter(|w| w.has_agents()).count();
     let b_jobs: Vec<(BInputs, cache::Stage, AgentLstm)> = variants
         .into_iter()
@@ -459,9 +457,10 @@ fn train(
         })
         .collect();
     // The B stages are independent given D, and one B's products are too
-    // small to keep both cores busy, so two train side by side. Training
-    // draws from that shared generator only for `b.scene_dropout`, and
-    // then they take turns, so that the same seed gives the same weights.
+    // small to keep both cores busy, so two train side by side. Their
+    // weights are drawn from the backend's one generator at their first
+    // forward pass, which `stages::epoch` keeps to one stage at a time;
+    // `b.scene_dropout` draws at every pass, so then they take turns.
     let side_by_side = if config.b.scene_dropout > 0.0 { 1 } else { 2 };
     let b_trained = stages::run_longest_first(
         b_jobs,

@@ -98,6 +98,12 @@ pub(crate) fn run_longest_first<J: Send, R: Send, C: Ord>(
     done.into_iter().map(|(_, r)| r).collect()
 }
 
+/// Held from an epoch's reseed through its first forward pass. Burn draws
+/// a fresh module's parameters lazily, at that first pass, from the
+/// backend's one generator, which stages training side by side share; so
+/// no other stage may reseed it in between.
+static GENERATOR: Mutex<()> = Mutex::new(());
+
 /// One epoch of any stage: reseed from (seed, stage, epoch), shuffle the
 /// `n` samples, and take one optimiser step per batch on `loss(model, batch)`.
 fn epoch<M: Module>(
@@ -110,10 +116,13 @@ fn epoch<M: Module>(
     loss: impl Fn(&M, &[usize]) -> Result<Tensor<1>>,
 ) -> Result<(M, f64)> {
     let s = epoch_seed(ctx.seed, ctx.stage.name, e);
+    let mut generator = Some(GENERATOR.lock().unwrap_or_else(|e| e.into_inner()));
     ctx.device.seed(s);
     let mut sum = 0.0;
     for (b, chunk) in shuffled(n, s).chunks(optim.batch.max(1)).enumerate() {
         let l = loss(&m, chunk)?;
+        // Every parameter exists now.
+        generator.take();
         let v = finite(ctx.stage.name, e, b, &l)?;
         sum += v;
         ctx.stage.reporter.batch_done(ctx.stage.name, e, v);
