@@ -140,6 +140,11 @@ pub struct BConfig {
     /// How much the rolled path's distance counts against the NLL.
     #[serde(default = "BConfig::unit", skip_serializing_if = "is_unit")]
     pub rollout_weight: f64,
+    /// Whether each training window turns by a random angle about the
+    /// image's centre, drawn afresh every epoch, so that B cannot learn the
+    /// training scenes' walking directions.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub rotate: bool,
     /// Gradient clipping by global norm.
     pub clip: f64,
     /// Optimisation.
@@ -204,6 +209,7 @@ impl Default for TrainConfig {
                 relative: false,
                 rollout: 4,
                 rollout_weight: 1.0,
+                rotate: false,
                 clip: 10.0,
                 optim: OptimConfig {
                     epochs: 6,
@@ -311,6 +317,11 @@ impl BConfig {
 /// that adding them retrained nothing.
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+/// Whether a switch is off, the behaviour before it was a setting.
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 /// Whether a weight is one, the value before it was a setting.
@@ -553,7 +564,10 @@ mod tests {
                 .unwrap()
                 .contains("rollout_weight = 0.5")
         );
-        assert!(!b.contains("rollout_weight"), "{b}");
+        assert!(
+            !b.contains("rollout_weight") && !b.contains("rotate"),
+            "{b}"
+        );
         assert!(TrainConfig::load(Task::Crowd, None, &["b.rollout_weight=-1.0".into()]).is_err());
         assert!(TrainConfig::load(Task::Crowd, None, &["b.rollout=8".into()]).is_err());
     }

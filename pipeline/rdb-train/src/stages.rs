@@ -7,8 +7,8 @@ use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use rand::SeedableRng;
 use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rdb_models::{
     AGENT_FEATURES, AgentLstm, InfoVae, MdnRnn, OFFSET_SCALE, agent_features, offset_target,
@@ -336,29 +336,61 @@ pub(crate) fn fit_b(
         if usable.is_empty() {
             return Err(Error::Data("no agents in the training windows".to_string()));
         }
+        let turns = config
+            .rotate
+            .then(|| turns(ctx.seed, ctx.stage.name, e, usable.len()));
         epoch(ctx, &config.optim, m, o, e, usable.len(), |m, chunk| {
             let batch: Vec<&BWindow> = chunk.iter().map(|&k| usable[k]).collect();
-            let (features, scene, next, mask) = b_batch(&batch, inputs, t, ctx.device);
+            let angles = turns
+                .as_ref()
+                .map(|a| chunk.iter().map(|&k| a[k]).collect::<Vec<_>>());
+            let (features, scene, next, mask) =
+                b_batch(&batch, angles.as_deref(), inputs, t, ctx.device);
             Ok(m.rollout_loss(features, scene, next, mask, rollout, weight))
         })
     })
 }
 
-/// B's inputs and targets over every agent of `windows`: features, scene
-/// vectors as `inputs` choose (none for B(s)), scaled next displacements and
-/// the mask of the (agent, step) pairs scored, each `[agents, t, _]`.
+/// One angle per training window for `b.rotate`, uniform over the circle,
+/// from the run's seed, the stage and the epoch alone.
+fn turns(seed: u64, stage: &str, epoch: usize, windows: usize) -> Vec<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(epoch_seed(seed, &format!("{stage}/rotate"), epoch));
+    (0..windows)
+        .map(|_| rng.random::<f64>() * std::f64::consts::TAU)
+        .collect()
+}
+
+/// `p` turned by `angle` about the image's centre (normalised pixels).
+fn turned(p: [f32; 2], angle: f64) -> [f32; 2] {
+    let (sin, cos) = angle.sin_cos();
+    let (x, y) = (f64::from(p[0]) - 0.5, f64::from(p[1]) - 0.5);
+    [
+        (0.5 + cos * x - sin * y) as f32,
+        (0.5 + sin * x + cos * y) as f32,
+    ]
+}
+
+/// B's inputs and targets over every agent of `windows`, each window's
+/// tracks turned by its angle of `angles` if given: features, scene vectors
+/// as `inputs` choose (none for B(s)), scaled next displacements and the
+/// mask of the (agent, step) pairs scored, each `[agents, t, _]`.
 fn b_batch(
     windows: &[&BWindow],
+    angles: Option<&[f64]>,
     inputs: BInputs,
     t: usize,
     device: &Device,
 ) -> (Tensor<3>, Option<Tensor<3>>, Tensor<3>, Tensor<3>) {
     let (mut pos, mut next, mut mask, mut scene) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut n, mut width) = (0, 0);
-    for w in windows {
+    for (i, w) in windows.iter().enumerate() {
         let window_scene = w.scene(inputs, t);
         width = window_scene.len() / t;
         for (p, present) in w.tracks.positions.iter().zip(&w.tracks.present) {
+            let p: Vec<[f32; 2]> = match angles {
+                Some(a) => p.iter().map(|&q| turned(q, a[i])).collect(),
+                None => p.clone(),
+            };
             for step in 0..t {
                 let previous = (step > 0 && present[step - 1]).then(|| p[step - 1]);
                 if present[step] {
@@ -403,7 +435,7 @@ pub(crate) fn b_scores(
     let (mut nll, mut error, mut count) = (0.0, 0.0, 0.0);
     let (mut active, mut rows) = (0.0, 0.0);
     for chunk in usable.chunks(64) {
-        let (features, scene, next, mask) = b_batch(chunk, inputs, t, device);
+        let (features, scene, next, mask) = b_batch(chunk, None, inputs, t, device);
         let scored = f64::from(mask.clone().sum().into_scalar::<f32>());
         let n = features.dims()[0] as f64;
         if let Some(a) = scene.clone().and_then(|s| model.scene_activity(s)) {
@@ -519,7 +551,7 @@ mod tests {
         let all = windows(150, t, latent);
         let chunked = b_scores(&b, &all, all_inputs, t, &device).unwrap().nll;
         let refs: Vec<&BWindow> = all.iter().filter(|w| w.has_agents()).collect();
-        let (features, scene, next, mask) = b_batch(&refs, all_inputs, t, &device);
+        let (features, scene, next, mask) = b_batch(&refs, None, all_inputs, t, &device);
         let (g, _) = b.forward(features, scene, None);
         let whole = f64::from(b.loss(&g, next, mask).into_scalar::<f32>());
         assert!(
@@ -528,6 +560,37 @@ mod tests {
         );
         let empty = &windows(3, t, latent)[..1];
         assert!(b_scores(&b, empty, all_inputs, t, &device).is_err());
+    }
+
+    #[test]
+    fn turned_windows_keep_their_step_lengths_and_change_their_headings() {
+        let device = rdb_models::cpu_device();
+        let all = windows(6, 4, 2);
+        let refs: Vec<&BWindow> = all.iter().filter(|w| w.has_agents()).collect();
+        let inputs = BInputs::parse("s").unwrap();
+        let angles = turns(7, "b", 0, refs.len());
+        assert_eq!(angles, turns(7, "b", 0, refs.len()));
+        assert_ne!(angles, turns(7, "b", 1, refs.len()));
+        assert!(
+            angles
+                .iter()
+                .all(|a| (0.0..std::f64::consts::TAU).contains(a))
+        );
+        let host = |x: Tensor<3>| host_floats(x).unwrap();
+        let (f0, _, n0, m0) = b_batch(&refs, None, inputs, 4, &device);
+        let (f1, _, n1, m1) = b_batch(&refs, Some(&angles), inputs, 4, &device);
+        assert_eq!(host(m0), host(m1));
+        let lengths = |v: Vec<f32>| -> Vec<f32> { v.chunks(2).map(|d| d[0].hypot(d[1])).collect() };
+        let (before, after) = (lengths(host(n0.clone())), lengths(host(n1.clone())));
+        assert!(before.iter().zip(&after).all(|(a, b)| (a - b).abs() < 1e-3));
+        assert_ne!(host(n0), host(n1.clone()));
+        // The input's displacement is the target of the step before it.
+        let (f1, n1) = (host(f1), host(n1));
+        assert!((f1[AGENT_FEATURES + 2] - n1[0]).abs() < 1e-4);
+        assert_ne!(host(f0), f1);
+        // Half a turn about the centre.
+        let p = turned([0.2, 0.4], std::f64::consts::PI);
+        assert!((p[0] - 0.8).abs() < 1e-6 && (p[1] - 0.6).abs() < 1e-6);
     }
 
     #[test]
