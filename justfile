@@ -4,7 +4,9 @@
 
 set shell := ["bash", "-euo", "pipefail", "-c"]
 
-rdb := "cargo run --quiet --bin rdb --"
+# `RDB=target-tch/debug/rdb just report` runs another build of the CLI, such
+# as the one `just build-tch` makes.
+rdb := env_var_or_default("RDB", "cargo run --quiet --bin rdb --")
 
 # Show the recipes.
 default:
@@ -64,6 +66,11 @@ bench:
 # Benchmark one fold's report (prediction throughput and wall time by phase).
 bench-report fold="zara01":
     {{rdb}} bench report --fold {{fold}}
+
+# Build the CLI on Burn's LibTorch backend into target-tch/ (PyTorch 2.9.0's python; README, Performance).
+build-tch python:
+    PATH="$(dirname {{python}}):$PATH" LIBTORCH_USE_PYTORCH=1 CARGO_TARGET_DIR=target-tch \
+        cargo build --bin rdb --features rdb-models/tch
 
 # Unit and end-to-end tests, then the interop tests on the default logs and tables.
 test:
