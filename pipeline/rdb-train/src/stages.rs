@@ -1,6 +1,7 @@
 //! The training loop of each stage, one explicit loop per module (their
 //! losses are custom: MMD, mixture and bivariate negative log-likelihoods).
 
+use std::borrow::Cow;
 use std::sync::Mutex;
 
 use burn::module::Module;
@@ -336,12 +337,12 @@ pub(crate) fn fit_b(
         if usable.is_empty() {
             return Err(Error::Data("no agents in the training windows".to_string()));
         }
-        let turns = config
+        let epoch_turns = config
             .rotate
             .then(|| turns(ctx.seed, ctx.stage.name, e, usable.len()));
         epoch(ctx, &config.optim, m, o, e, usable.len(), |m, chunk| {
             let batch: Vec<&BWindow> = chunk.iter().map(|&k| usable[k]).collect();
-            let angles = turns
+            let angles = epoch_turns
                 .as_ref()
                 .map(|a| chunk.iter().map(|&k| a[k]).collect::<Vec<_>>());
             let (features, scene, next, mask) =
@@ -387,9 +388,9 @@ fn b_batch(
         let window_scene = w.scene(inputs, t);
         width = window_scene.len() / t;
         for (p, present) in w.tracks.positions.iter().zip(&w.tracks.present) {
-            let p: Vec<[f32; 2]> = match angles {
+            let p: Cow<[[f32; 2]]> = match angles {
                 Some(a) => p.iter().map(|&q| turned(q, a[i])).collect(),
-                None => p.clone(),
+                None => Cow::Borrowed(p),
             };
             for step in 0..t {
                 let previous = (step > 0 && present[step - 1]).then(|| p[step - 1]);
