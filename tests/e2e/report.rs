@@ -20,9 +20,16 @@ fn config(dir: &Path) -> PathBuf {
     path
 }
 
-fn report(dir: &Path, config: &Path, checkpoints: &Path, run: &str) -> String {
+/// `rdb report` of fold zara01 with the fixture's tables and logs, and `extra` settings.
+fn report_args<'a>(
+    dir: &'a Path,
+    config: &'a Path,
+    checkpoints: &'a Path,
+    run: &'a str,
+    extra: &[&'a str],
+) -> Vec<&'a str> {
     let f = fixture();
-    ok(&[
+    let mut args = vec![
         "report",
         "--fold",
         "zara01",
@@ -40,7 +47,29 @@ fn report(dir: &Path, config: &Path, checkpoints: &Path, run: &str) -> String {
         s(checkpoints),
         "--reports",
         s(dir),
-    ])
+    ];
+    args.extend_from_slice(extra);
+    args
+}
+
+fn report(dir: &Path, config: &Path, checkpoints: &Path, run: &str) -> String {
+    ok(&report_args(dir, config, checkpoints, run, &[]))
+}
+
+/// `rdb train` of fold zara01 with the report's config, as `just train` before `just report`.
+fn train(config: &Path, checkpoints: &Path) {
+    let f = fixture();
+    ok(&[
+        "train",
+        "--fold",
+        "zara01",
+        "--config",
+        s(config),
+        "--tables",
+        s(&f.tables),
+        "--checkpoints",
+        s(checkpoints),
+    ]);
 }
 
 fn read_json(path: &Path) -> Value {
@@ -199,8 +228,16 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
     let cfg = config(tmp.path());
     let ck = tmp.path().join("ck");
     let reports = tmp.path().join("reports");
+    train(&cfg, &ck);
+    let contract = ck.join("zara01/fold.json");
+    let trained_at = std::fs::metadata(&contract).unwrap().modified().unwrap();
     let out = report(&reports, &cfg, &ck, "a");
     assert!(out.contains("zara01"), "{out}");
+    assert_eq!(
+        std::fs::metadata(&contract).unwrap().modified().unwrap(),
+        trained_at,
+        "the report only reads the fold's contract"
+    );
     let run = reports.join("a");
     let m = read_json(&run.join("metrics.json"));
 
@@ -341,6 +378,32 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
     let b = std::fs::read_to_string(reports.join("b/metrics.json")).unwrap();
     assert_eq!(a, b, "a second report gives other numbers");
 
+    // The report's own settings may change; a training setting may not.
+    ok(&report_args(
+        &reports,
+        &cfg,
+        &ck,
+        "c",
+        &["--set", "eval.samples=2"],
+    ));
+    let err = fails(&report_args(
+        &reports,
+        &cfg,
+        &ck,
+        "d",
+        &["--set", "b.hidden=9"],
+    ));
+    assert!(
+        err.contains("fold zara01")
+            && err.contains("b.hidden: 16 -> 9")
+            && err.contains("just train zara01"),
+        "{err}"
+    );
+    assert!(
+        !reports.join("d").exists(),
+        "a refused report writes nothing"
+    );
+
     // Rerun draws the predictions: its MCAP import maps the point clouds.
     let rrd = tmp.path().join("zara01.rrd");
     let status = Command::new("rerun")
@@ -359,6 +422,43 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
             .any(|l| l.contains("/prediction/rdb/points") && l.contains("Points3D:positions")),
         "rerun does not show /prediction/rdb/points as Points3D: {}",
         &text[..text.len().min(2000)]
+    );
+}
+
+#[test]
+fn report_of_an_untrained_fold_fails_at_once_naming_just_train() {
+    let tmp = tempfile::tempdir().unwrap();
+    let f = fixture();
+    let ck = tmp.path().join("ck");
+    let started = std::time::Instant::now();
+    let err = fails(&[
+        "report",
+        "--fold",
+        "eth",
+        "--tables",
+        s(&f.tables),
+        "--logs",
+        s(&f.logs),
+        "--manifest",
+        s(&f.manifest),
+        "--checkpoints",
+        s(&ck),
+        "--reports",
+        s(&tmp.path().join("r")),
+    ]);
+    assert!(
+        started.elapsed().as_secs_f64() < 5.0,
+        "{:?}",
+        started.elapsed()
+    );
+    assert!(
+        err.contains("fold eth is not trained") && err.contains("just train eth"),
+        "{err}"
+    );
+    assert!(!ck.exists(), "the report wrote under the checkpoints");
+    assert!(
+        !tmp.path().join("r").exists(),
+        "the report wrote a run folder"
     );
 }
 

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use rdb_train::{TrainConfig, TrainPaths};
+use rdb_core::TrainConfig;
 
 use crate::Error;
 
@@ -14,8 +14,10 @@ pub struct ReportBenchConfig {
     pub fold: String,
     /// The config the fold was trained with.
     pub config: TrainConfig,
-    /// Tables and checkpoints.
-    pub train: TrainPaths,
+    /// The frame and agent tables.
+    pub tables: PathBuf,
+    /// The checkpoint root the fold was trained into.
+    pub checkpoints: PathBuf,
     /// Scene logs.
     pub logs: PathBuf,
     /// The manifest.
@@ -43,7 +45,8 @@ pub struct ReportBench {
 pub fn bench_report(config: &ReportBenchConfig) -> Result<ReportBench, Error> {
     let out = tempfile::tempdir().map_err(|e| Error::Other(format!("temporary folder: {e}")))?;
     let paths = rdb_report::ReportPaths {
-        train: config.train.clone(),
+        tables: config.tables.clone(),
+        checkpoints: config.checkpoints.clone(),
         logs: config.logs.clone(),
         manifest: config.manifest.clone(),
         out: out.path().join("bench"),
@@ -66,5 +69,4 @@ pub fn bench_report(config: &ReportBenchConfig) -> Result<ReportBench, Error> {
 /// No progress bars in a benchmark.
 struct Quiet;
 
-impl rdb_train::Reporter for Quiet {}
 impl rdb_report::Reporter for Quiet {}

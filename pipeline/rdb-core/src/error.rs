@@ -31,6 +31,28 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
+    /// A config is invalid (a setting, a task, a config file).
+    #[error("config: {0}")]
+    Config(String),
+    /// The recordings manifest is invalid.
+    #[error("{}: {message}", path.display())]
+    Manifest {
+        /// The manifest.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+    /// A table a stage needs is absent.
+    #[error("table not found: {} (run `just ingest` first)", .0.display())]
+    MissingTable(PathBuf),
+    /// Two tables of a scene disagree.
+    #[error("{}: {message}", path.display())]
+    Tables {
+        /// The table.
+        path: PathBuf,
+        /// What disagrees.
+        message: String,
+    },
     /// A homography cannot be inverted.
     #[error("singular homography (determinant {det:e})")]
     SingularHomography {

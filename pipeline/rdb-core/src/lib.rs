@@ -1,6 +1,7 @@
 //! The shared vocabulary of the rdb pipeline.
 //!
-//! Every type that crosses a stage boundary lives here: the scene metadata
+//! Every type that crosses a stage boundary lives here: the run config, the
+//! recordings manifest, the trained-fold contract, the scene metadata
 //! written into each scene log, the per-frame agent states, the homography and
 //! its pixel convention, the Arrow schemas of the frame and agent tables, and
 //! the atomic-write helper every stage uses so that a failed run never leaves
@@ -9,19 +10,27 @@
 mod agents;
 mod atomic;
 mod color;
+pub mod config;
 mod error;
+pub mod fold;
 mod hash;
 mod homography;
+mod manifest;
 mod prediction;
 mod scene;
+mod scene_tables;
 pub mod tables;
 pub mod topics;
 
 pub use agents::{AgentState, AgentStates};
 pub use atomic::{publish_permissions, write_atomic};
 pub use color::agent_rgb;
+pub use config::{BInputs, Task, TrainConfig};
 pub use error::{Error, Result};
+pub use fold::{Contract, FoldError, FoldFile};
 pub use hash::{sha256_file, sha256_hex};
 pub use homography::{Homography, PixelConvention};
+pub use manifest::{Manifest, RecordingEntry, SceneEntry};
 pub use prediction::Prediction;
 pub use scene::{FramesSource, SceneMeta};
+pub use scene_tables::SceneTables;

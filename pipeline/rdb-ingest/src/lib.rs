@@ -6,7 +6,6 @@
 
 pub mod annotations;
 mod error;
-mod manifest;
 mod plot;
 mod render;
 mod robot;
@@ -19,11 +18,12 @@ use std::time::Instant;
 
 use image::RgbImage;
 use rayon::prelude::*;
-use rdb_core::{AgentState, AgentStates, FramesSource, SceneMeta};
+use rdb_core::{
+    AgentState, AgentStates, FramesSource, Manifest, RecordingEntry, SceneEntry, SceneMeta,
+};
 use rdb_log::{CameraImage, LogFrame, SceneLogWriter};
 
 pub use error::{Error, Result};
-pub use manifest::{Manifest, RecordingEntry, SceneEntry};
 pub use plot::draw_trajectories;
 pub use render::{JPEG_QUALITY, encode_jpeg, render_frame};
 pub use robot::{GRIPPER_ID, RecordingTopics};
@@ -336,14 +336,13 @@ impl Job {
     }
 }
 
-impl Manifest {
-    /// Every job, scenes first.
-    pub fn jobs(&self) -> Vec<Job> {
-        self.scene
-            .iter()
-            .cloned()
-            .map(Job::Scene)
-            .chain(self.recording.iter().cloned().map(Job::Recording))
-            .collect()
-    }
+/// Every job of a manifest, scenes first.
+pub fn jobs(manifest: &Manifest) -> Vec<Job> {
+    manifest
+        .scene
+        .iter()
+        .cloned()
+        .map(Job::Scene)
+        .chain(manifest.recording.iter().cloned().map(Job::Recording))
+        .collect()
 }

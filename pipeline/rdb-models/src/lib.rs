@@ -9,14 +9,18 @@
 //!   whose head is a bivariate Gaussian over the next (scaled) displacement, conditioned
 //!   on the agent's position and optionally on `[l_t, h_t]`.
 //!
-//! No file IO and no datasets live here: the training stage owns those.
+//! Beside them, what both training and the report need to feed them
+//! ([`feed`]) and to rebuild a trained fold from its contract file
+//! ([`FoldContract`]). Datasets and training loops live in the train stage.
 
 mod b;
 mod backend;
 mod d;
+pub mod feed;
 pub mod loss;
 mod lstm;
 mod r;
+mod trained;
 
 pub use b::{
     AGENT_FEATURES, AgentLstm, AgentLstmConfig, Bivariate, OFFSET_SCALE, agent_features,
@@ -24,4 +28,15 @@ pub use b::{
 };
 pub use backend::{BACKEND, cpu_device};
 pub use d::{MdnOutput, MdnRnn, MdnRnnConfig};
+pub use feed::{agents_vector, encode_all, frames_tensor, host_floats, weights_sha256};
 pub use r::{InfoVae, InfoVaeConfig, InfoVaeOutput};
+pub use trained::{FoldContract, TrainedFold};
+
+/// A tensor that cannot be read back as the floats the pipeline expects.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// Reading a tensor to the host failed.
+    #[error("tensor: {0}")]
+    Tensor(String),
+}

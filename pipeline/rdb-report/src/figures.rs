@@ -1,13 +1,15 @@
 //! PNG figures through plotters, drawn into a buffer and encoded by `image`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Once;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
+use rdb_core::TrainConfig;
+use rdb_core::fold::FoldFile;
 use rdb_eval::{Forecast, Window};
-use rdb_train::{FoldReport, StageReport, TrainConfig, TrainedFold};
+use rdb_models::TrainedFold;
 
 use crate::scene::EvalScene;
 use crate::{Error, Result};
@@ -71,11 +73,12 @@ pub(crate) fn fold_figures(
     scene: &EvalScene,
     windows: &[Window],
     by_model: &[(&str, Vec<Vec<Forecast>>)],
-    trained: &FoldReport,
+    contract: &FoldFile,
+    models: &TrainedFold,
     config: &TrainConfig,
 ) -> Result<()> {
     let dir = out.join("figures");
-    let fold = &trained.fold;
+    let fold = &contract.fold;
     trajectories(
         &dir.join(format!("{fold}_trajectories.png")),
         scene,
@@ -86,14 +89,15 @@ pub(crate) fn fold_figures(
     frames(
         &dir.join(format!("{fold}_frames.png")),
         scene,
-        &trained.models,
+        models,
         config,
     )?;
-    losses(
-        &dir.join(format!("{fold}_losses.png")),
-        fold,
-        &trained.stages,
-    )
+    let curves: Vec<(String, Vec<f64>)> = contract
+        .stages
+        .iter()
+        .map(|st| (st.stage.clone(), st.losses.clone()))
+        .collect();
+    losses(&dir.join(format!("{fold}_losses.png")), fold, &curves)
 }
 
 /// The window whose agents best show the models apart: the most agents
@@ -320,13 +324,10 @@ fn frames(
     )
 }
 
-/// Training loss per epoch of every stage of the fold.
-fn losses(path: &Path, fold: &str, stages: &[StageReport]) -> Result<()> {
-    let curves: Vec<(String, Vec<f64>)> = stages
-        .iter()
-        .map(|st| (st.stage.clone(), read_losses(&st.dir.join("losses.csv"))))
-        .filter(|(_, l)| !l.is_empty())
-        .collect();
+/// Training loss per epoch of every stage of the fold (stages of no
+/// epochs have no curve).
+fn losses(path: &Path, fold: &str, stages: &[(String, Vec<f64>)]) -> Result<()> {
+    let curves: Vec<&(String, Vec<f64>)> = stages.iter().filter(|(_, l)| !l.is_empty()).collect();
     if curves.is_empty() {
         return Ok(());
     }
@@ -341,7 +342,7 @@ fn losses(path: &Path, fold: &str, stages: &[StageReport]) -> Result<()> {
                 ("sans-serif", 16),
             ))
             .map_err(s)?;
-        for (area, (stage, l)) in body.split_evenly((rows, cols)).iter().zip(&curves) {
+        for (area, (stage, l)) in body.split_evenly((rows, cols)).iter().zip(curves) {
             let (lo, hi) = l
                 .iter()
                 .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
@@ -378,18 +379,6 @@ fn losses(path: &Path, fold: &str, stages: &[StageReport]) -> Result<()> {
     })
 }
 
-/// The `loss` column of a stage's `losses.csv` (header `epoch,loss,...`).
-fn read_losses(path: &PathBuf) -> Vec<f64> {
-    std::fs::read_to_string(path)
-        .map(|t| {
-            t.lines()
-                .skip(1)
-                .filter_map(|l| l.split(',').nth(1)?.trim().parse().ok())
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -397,29 +386,12 @@ mod tests {
     #[test]
     fn losses_draws_every_stage_with_a_loss_curve() {
         let dir = tempfile::tempdir().unwrap();
-        let stage = |name: &str, losses: &[f64]| {
-            let stage_dir = dir.path().join(name);
-            std::fs::create_dir_all(&stage_dir).unwrap();
-            let rows: String = losses
-                .iter()
-                .enumerate()
-                .map(|(i, l)| format!("{},{l}\n", i + 1))
-                .collect();
-            std::fs::write(stage_dir.join("losses.csv"), format!("epoch,loss\n{rows}")).unwrap();
-            StageReport {
-                stage: name.to_string(),
-                outcome: rdb_train::Outcome::Trained,
-                key: String::new(),
-                dir: stage_dir,
-                epochs: losses.len(),
-                final_loss: *losses.last().unwrap(),
-                seconds: 0.0,
-            }
-        };
+        let stage = |name: &str, losses: &[f64]| (name.to_string(), losses.to_vec());
         let stages = [
             stage("r", &[400.0, 55.0, 35.0, 30.0]),
             stage("r_adapt", &[750.0, 280.0]),
             stage("b", &[1.7, 1.0, 0.9, 0.85, 0.8, 0.74]),
+            stage("d_adapt", &[]),
         ];
         let png_path = dir.path().join("losses.png");
         losses(&png_path, "test", &stages).unwrap();

@@ -20,12 +20,16 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use rayon::prelude::*;
+use rdb_core::{BInputs, Contract, TrainConfig};
 use rdb_eval::{Accumulator, AgentWindow, Forecast, Pick, Protocol, Window};
-use rdb_train::{BInputs, TrainConfig, TrainPaths, TrainedFold};
+use rdb_models::{FoldContract, TrainedFold};
 
 pub use document::write_documents;
 pub use results::{FoldResults, ModelScores, SweepPoint};
-pub use transfer::{ROWS as TRANSFER_ROWS, TransferResults, TransferTask, transfer};
+pub use transfer::{
+    ROWS as TRANSFER_ROWS, TransferResults, TransferTask, check_rows as check_transfer_rows,
+    scene_module_configs, transfer,
+};
 
 use crate::predict::Predictor;
 use crate::scene::EvalScene;
@@ -34,18 +38,18 @@ use crate::scene::EvalScene;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
-    /// Training (or loading the cached checkpoints) failed.
+    /// The fold's contract is missing, stale or names weights that are not there.
     #[error(transparent)]
-    Train(#[from] rdb_train::Error),
+    Fold(#[from] rdb_core::FoldError),
+    /// A tensor could not be read back.
+    #[error(transparent)]
+    Models(#[from] rdb_models::Error),
     /// A log could not be read or written.
     #[error(transparent)]
     Log(#[from] rdb_log::Error),
     /// A shared-type failure (IO, tables).
     #[error(transparent)]
     Core(#[from] rdb_core::Error),
-    /// The manifest could not be read.
-    #[error(transparent)]
-    Ingest(#[from] rdb_ingest::Error),
     /// A model produced something unusable.
     #[error("model: {0}")]
     Model(String),
@@ -68,8 +72,10 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 /// Where the report stage reads and writes.
 #[derive(Debug, Clone)]
 pub struct ReportPaths {
-    /// Tables and checkpoints, as training uses them.
-    pub train: TrainPaths,
+    /// The frame and agent tables (`recordings/tables`).
+    pub tables: PathBuf,
+    /// The checkpoint root training wrote (`checkpoints`): read, never written.
+    pub checkpoints: PathBuf,
     /// The scene logs (`recordings/mcap`).
     pub logs: PathBuf,
     /// The manifest naming each benchmark log's test set (`recordings/manifest.toml`).
@@ -79,7 +85,7 @@ pub struct ReportPaths {
 }
 
 /// Receives progress (the CLI draws bars from it).
-pub trait Reporter: rdb_train::Reporter {
+pub trait Reporter: Sync {
     /// Prediction of `model` on `scene` starts, over `windows` windows.
     fn predict_started(&self, _scene: &str, _model: &str, _windows: usize) {}
     /// One window predicted.
@@ -140,7 +146,7 @@ fn fold_scenes(fold: &str, logs: &Path, manifest: &Path) -> Result<Vec<(String, 
                 log.display()
             ))
         })?;
-    let manifest = rdb_ingest::Manifest::load(manifest)?;
+    let manifest = rdb_core::Manifest::load(manifest)?;
     let mut scenes = vec![(fold.to_string(), own)];
     scenes.extend(
         manifest
@@ -307,9 +313,10 @@ fn spread_floor(protocol: Protocol) -> f64 {
     }
 }
 
-/// Trains (or loads from the cache) the fold, predicts and scores both
-/// protocols, writes the fold's review logs, figures and results, then
-/// rebuilds the run's documents.
+/// Loads the fold's trained modules from its contract (`rdb train` wrote
+/// it; the report never trains), predicts and scores both protocols,
+/// writes the fold's review logs, figures and results, then rebuilds the
+/// run's documents.
 pub fn report_fold(
     fold: &str,
     config: &TrainConfig,
@@ -327,12 +334,13 @@ pub fn report_fold(
             None => phases.push((name.to_string(), seconds)),
         }
     };
-    let trained = rdb_train::train_fold(fold, config, &paths.train, None, reporter)?;
-    lap("train (cached)", &mut phases);
-    let models = &trained.models;
+    let contract = open_fold(fold, config, &paths.checkpoints)?;
+    let trained = contract.load()?;
+    lap("load checkpoints", &mut phases);
+    let models = &trained;
     let device = rdb_models::cpu_device();
     let encode = |images: &[Vec<u8>]| -> Result<Vec<Vec<f32>>> {
-        Ok(rdb_train::encode_all(&models.r, images, &device)?)
+        Ok(rdb_models::encode_all(&models.r, images, &device)?)
     };
     let mut list: Vec<Model> = models.b.iter().map(|(i, _)| Model::Learned(*i)).collect();
     list.extend([Model::ConstVel, Model::Linear, Model::Still]);
@@ -343,13 +351,11 @@ pub fn report_fold(
     let mut scenes = Vec::new();
     let mut own_forecasts = None;
     for (name, protocol) in fold_scenes(fold, &paths.logs, &paths.manifest)? {
-        scenes.push(EvalScene::load(
-            &paths.train.tables,
-            &paths.logs,
-            &name,
-            protocol,
-            encode,
-        )?);
+        let scene = EvalScene::load(&paths.tables, &paths.logs, &name, protocol, encode)?;
+        contract
+            .file
+            .check_tables(&paths.tables, &scene.name, &scene.tables)?;
+        scenes.push(scene);
     }
     lap("load scenes, encode frames", &mut phases);
     for protocol in Protocol::ALL {
@@ -410,7 +416,15 @@ pub fn report_fold(
             review::write(&review, scene, &windows, &by_model, models, config)?;
             lap("review logs", &mut phases);
             if protocol != Protocol::Benchmark {
-                figures::fold_figures(&paths.out, scene, &windows, &by_model, &trained, config)?;
+                figures::fold_figures(
+                    &paths.out,
+                    scene,
+                    &windows,
+                    &by_model,
+                    &contract.file,
+                    models,
+                    config,
+                )?;
                 lap("fold figures", &mut phases);
                 // The sweep's point at the report's own temperature is this
                 // prediction: windows are seeded alone, so a subset of them
@@ -447,6 +461,23 @@ pub fn report_fold(
     results.save(&paths.out)?;
     write_documents(&paths.out)?;
     Ok(results)
+}
+
+/// The fold's contract, checked against the settings of this report: a
+/// fold that is not a scene of the config, was never trained, or trained
+/// with other settings fails here, before anything is read or written.
+fn open_fold(fold: &str, config: &TrainConfig, checkpoints: &Path) -> Result<FoldContract> {
+    if !config.scenes.iter().any(|s| s == fold) {
+        return Err(Error::Data(format!(
+            "fold {fold:?} is not one of the scenes {:?}",
+            config.scenes
+        )));
+    }
+    Ok(FoldContract::open(
+        &Contract::Fold.path(checkpoints, fold),
+        fold,
+        config,
+    )?)
 }
 
 /// RDB's ADE/FDE against D's temperature on the fold's own log and protocol

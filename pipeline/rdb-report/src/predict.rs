@@ -10,9 +10,10 @@ use burn::nn::LstmState;
 use burn::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rdb_core::BInputs;
 use rdb_eval::{Forecast, Gaussian, Tracks, Window};
+use rdb_models::host_floats;
 use rdb_models::{AGENT_FEATURES, AgentLstm, MdnOutput, MdnRnn, OFFSET_SCALE, agent_features};
-use rdb_train::{BInputs, host_floats};
 
 use crate::{Error, Result};
 
@@ -51,7 +52,7 @@ pub(crate) fn d_condition(
 ) {
     match noise {
         Some(rng) => out.iter_mut().for_each(|v| *v = normal(rng) as f32),
-        None => rdb_train::agents_vector(agents, max_agents, out),
+        None => rdb_models::agents_vector(agents, max_agents, out),
     }
 }
 

@@ -3,8 +3,8 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use rdb_core::TrainConfig;
 use rdb_eval::{Protocol, Score};
-use rdb_train::TrainConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::{Error, Result};

@@ -11,11 +11,12 @@ use foxglove::messages::{
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rdb_core::TrainConfig;
 use rdb_core::{Prediction, topics};
 use rdb_eval::{Accumulator, Forecast, Pick, Protocol, Window};
 use rdb_log::{ChannelId, McapFile, McapRecording};
 use rdb_models::MdnRnn;
-use rdb_train::{TrainConfig, TrainedFold};
+use rdb_models::TrainedFold;
 
 use crate::scene::EvalScene;
 use crate::{Result, spread_floor};
@@ -408,7 +409,7 @@ fn raw_image(t: u64, rgb: Vec<u8>) -> RawImage {
 /// `[n, 3, 64, 64]` in [0, 1] to HWC bytes per image.
 pub(crate) fn images_of(t: Tensor<4>) -> Result<Vec<Vec<u8>>> {
     let [n, _, h, w] = t.dims();
-    let v = rdb_train::host_floats(t)?;
+    let v = rdb_models::host_floats(t)?;
     let plane = h * w;
     Ok((0..n)
         .map(|i| {

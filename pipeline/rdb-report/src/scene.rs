@@ -3,6 +3,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+use rdb_core::fold::TableHashes;
 use rdb_core::{Homography, SceneMeta};
 use rdb_eval::{Forecast, Gaussian, Protocol, Tracks};
 
@@ -28,6 +29,8 @@ pub(crate) struct EvalScene {
     pub(crate) meta: SceneMeta,
     /// The scene log.
     pub(crate) log: PathBuf,
+    /// The SHA-256 of the tables read.
+    pub(crate) tables: TableHashes,
 }
 
 impl EvalScene {
@@ -47,7 +50,7 @@ impl EvalScene {
             .into_iter()
             .map(|s| (s.frame, s.timestamp_ns))
             .collect();
-        let tables_of = rdb_train::SceneTables::load(tables, name)?;
+        let tables_of = rdb_core::SceneTables::load(tables, name)?;
         let agents_path = tables.join(format!("{name}.agents.arrow"));
         let rows = rdb_core::tables::read_agents(&agents_path)?;
         let mut coords_rows = Vec::with_capacity(rows.len());
@@ -107,6 +110,10 @@ impl EvalScene {
             timestamps,
             meta,
             log,
+            tables: TableHashes {
+                frames_sha256: tables_of.frames_sha256,
+                agents_sha256: tables_of.agents_sha256,
+            },
         })
     }
 

@@ -5,16 +5,18 @@
 //! B_src reads `[l_t, h_t]` of the sizes it was trained with, so the
 //! target's image-trained modules (`R_targ`, `D_unsup_targ`, `D_targ`,
 //! `D_untrained`) are trained at the source's latent and hidden sizes; every
-//! other setting is the target task's own. All of it goes through the same
-//! cached stages as `rdb train`.
+//! other setting is the target task's own. `rdb transfer` trains all of it
+//! through the train stage first ([`scene_module_configs`] says what); this
+//! stage only loads the contracts training wrote.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
+use rdb_core::{BInputs, Contract, TrainConfig};
 use rdb_eval::{Accumulator, Forecast, Protocol};
 use rdb_models::{AgentLstm, MdnRnn};
-use rdb_train::{BInputs, TrainConfig, TrainedFold};
+use rdb_models::{FoldContract, TrainedFold};
 use serde::{Deserialize, Serialize};
 
 use crate::predict::Predictor;
@@ -144,8 +146,71 @@ fn trained<'a>(what: Option<&'a TrainedFold>, row: &str) -> Result<&'a TrainedFo
     what.ok_or_else(|| Error::Model(format!("row {row}: its modules were not trained")))
 }
 
+/// Checks that every name in `rows` is a row of [`ROWS`].
+pub fn check_rows(rows: &[String]) -> Result<()> {
+    match rows.iter().find(|r| !ROWS.contains(&r.as_str())) {
+        Some(bad) => Err(Error::Data(format!(
+            "transfer row {bad:?}: the rows are {ROWS:?}"
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// The target's scene modules, R, R adapted and D, at the source's latent
+/// and hidden sizes with D conditioned on `condition`.
+fn shaped(source: &TransferTask, target: &TransferTask, condition: &str) -> TrainConfig {
+    let mut c = target.config.clone();
+    c.r.latent = source.config.r.latent;
+    c.d.hidden = source.config.d.hidden;
+    c.d.condition = condition.to_string();
+    c
+}
+
+/// The D conditions of the target's scene modules that `rows` read:
+/// `noise` (`D_unsup`, whose R every row with the target's R reads) and
+/// `agents` (the weakly supervised `D_targ` of `b_src_rtarg_dtarg`).
+fn scene_module_conditions(rows: &[String]) -> Vec<&'static str> {
+    let wants = |names: &[&str]| rows.iter().any(|r| names.contains(&r.as_str()));
+    let mut out = Vec::new();
+    if wants(&[
+        "b_src_rtarg_duntrained",
+        "b_src_rtarg_dunsup",
+        "b_src_rtarg_dtarg",
+    ]) {
+        out.push("noise");
+    }
+    if wants(&["b_src_rtarg_dtarg"]) {
+        out.push("agents");
+    }
+    out
+}
+
+/// The configs of the target's scene modules that `rows` read: what the
+/// train stage trains for them, besides both tasks' folds.
+pub fn scene_module_configs(
+    source: &TransferTask,
+    target: &TransferTask,
+    rows: &[String],
+) -> Vec<TrainConfig> {
+    scene_module_conditions(rows)
+        .into_iter()
+        .map(|c| shaped(source, target, c))
+        .collect()
+}
+
+/// The modules of a contract `rdb train` wrote for `fold` under `config`.
+fn load(
+    checkpoints: &Path,
+    fold: &str,
+    contract: Contract,
+    config: &TrainConfig,
+) -> Result<TrainedFold> {
+    let path = contract.path(checkpoints, fold);
+    Ok(FoldContract::open(&path, fold, config)?.load()?)
+}
+
 /// Runs the rows `rows` (names of [`ROWS`]) of one direction, `source` to
-/// `target`: trains or loads every module they need, predicts the target
+/// `target`: loads every module they need from the contracts training wrote, predicts the target
 /// fold's test log, scores it under that log's protocol, and writes
 /// `transfer/<target>.json`, the figures, a review log when the target is
 /// the robot, and the run's documents.
@@ -157,43 +222,23 @@ pub fn transfer(
     reporter: &dyn Reporter,
 ) -> Result<TransferResults> {
     let started = Instant::now();
-    if let Some(bad) = rows.iter().find(|r| !ROWS.contains(&r.as_str())) {
-        return Err(Error::Data(format!(
-            "transfer row {bad:?}: the rows are {ROWS:?}"
-        )));
-    }
-    let wants = |names: &[&str]| rows.iter().any(|r| names.contains(&r.as_str()));
-    let train = &paths.train;
-    let src = rdb_train::train_fold(&source.fold, &source.config, train, None, reporter)?.models;
-    let tgt = rdb_train::train_fold(&target.fold, &target.config, train, None, reporter)?.models;
-    let shaped = |condition: &str| {
-        let mut c = target.config.clone();
-        c.r.latent = source.config.r.latent;
-        c.d.hidden = source.config.d.hidden;
-        c.d.condition = condition.to_string();
-        c
+    check_rows(rows)?;
+    let ck = &paths.checkpoints;
+    let src = load(ck, &source.fold, Contract::Fold, &source.config)?;
+    let tgt = load(ck, &target.fold, Contract::Fold, &target.config)?;
+    let needed = scene_module_conditions(rows);
+    let scene_modules = |condition: &'static str| -> Result<Option<TrainedFold>> {
+        if !needed.contains(&condition) {
+            return Ok(None);
+        }
+        let contract = Contract::SceneModules { condition };
+        let config = shaped(source, target, condition);
+        load(ck, &target.fold, contract, &config).map(Some)
     };
-    let unsup = if wants(&[
-        "b_src_rtarg_duntrained",
-        "b_src_rtarg_dunsup",
-        "b_src_rtarg_dtarg",
-    ]) {
-        Some(
-            rdb_train::train_scene_modules(&target.fold, &shaped("noise"), train, reporter)?.models,
-        )
-    } else {
-        None
-    };
-    let weak = if wants(&["b_src_rtarg_dtarg"]) {
-        Some(
-            rdb_train::train_scene_modules(&target.fold, &shaped("agents"), train, reporter)?
-                .models,
-        )
-    } else {
-        None
-    };
-    let untrained_d = rdb_train::untrained_d(&shaped("noise"));
-    let random_b = rdb_train::untrained_b(&target.config, S);
+    let unsup = scene_modules("noise")?;
+    let weak = scene_modules("agents")?;
+    let untrained_d = rdb_models::feed::untrained_d(&shaped(source, target, "noise"));
+    let random_b = rdb_models::feed::untrained_b(&target.config, S);
 
     let device = rdb_models::cpu_device();
     let (scene_name, protocol) = crate::fold_scenes(&target.fold, &paths.logs, &paths.manifest)?
@@ -201,11 +246,11 @@ pub fn transfer(
         .next()
         .ok_or_else(|| Error::Data(format!("fold {} has no test log", target.fold)))?;
     let scene = EvalScene::load(
-        &train.tables,
+        &paths.tables,
         &paths.logs,
         &scene_name,
         protocol,
-        |images| Ok(rdb_train::encode_all(&tgt.r, images, &device)?),
+        |images| Ok(rdb_models::encode_all(&tgt.r, images, &device)?),
     )?;
     let windows = rdb_eval::windows(protocol, &scene.coords);
 
@@ -291,7 +336,7 @@ pub fn transfer(
             Which::Source => &src.r,
             Which::TargetAtSourceShape => &trained(unsup.as_ref(), "R_targ")?.r,
         };
-        latents.insert(key, rdb_train::encode_all(r, &scene.images, &device)?);
+        latents.insert(key, rdb_models::encode_all(r, &scene.images, &device)?);
     }
 
     let config = &target.config;

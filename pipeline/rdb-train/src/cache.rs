@@ -45,6 +45,12 @@ pub struct StageReport {
     pub epochs: usize,
     /// Mean training loss of the last epoch.
     pub final_loss: f64,
+    /// Mean training loss of every epoch.
+    pub losses: Vec<f64>,
+    /// The final weights' record (`<dir>/epoch-<epochs>/model.bpk`).
+    pub record: PathBuf,
+    /// SHA-256 of the final weights (see `rdb_models::weights_sha256`).
+    pub weights_sha256: String,
     /// Wall time in this run.
     pub seconds: f64,
 }
@@ -123,6 +129,39 @@ pub(crate) fn will_reuse(stage: &Stage, force: bool) -> bool {
         })
 }
 
+/// Writes `epoch-<n>/` (weights and optimiser state) whole: into a partial
+/// folder first, renamed into place only when complete.
+fn save_epoch<M: Module>(
+    stage: &Stage,
+    n: usize,
+    model: &M,
+    optim: &ModuleOptimizer,
+) -> Result<()> {
+    let final_dir = stage.dir.join(format!("epoch-{n}"));
+    let partial = stage.dir.join(format!(".epoch-{n}.partial"));
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial).map_err(io("remove", &partial))?;
+    }
+    std::fs::create_dir_all(&partial).map_err(io("create folder", &partial))?;
+    let mpath = partial.join("model.bpk");
+    model
+        .clone()
+        .save_file(&mpath)
+        .map_err(|err| Error::Checkpoint {
+            path: mpath.clone(),
+            message: err.to_string(),
+        })?;
+    let opath = partial.join("optim.bpk");
+    optim.save(&opath).map_err(|err| Error::Checkpoint {
+        path: opath.clone(),
+        message: err.to_string(),
+    })?;
+    if final_dir.exists() {
+        std::fs::remove_dir_all(&final_dir).map_err(io("remove", &final_dir))?;
+    }
+    std::fs::rename(&partial, &final_dir).map_err(io("rename into", &final_dir))
+}
+
 /// Runs a stage: reuses a complete checkpoint, resumes an interrupted one,
 /// or trains from `model` and `optim`; `epoch(model, optim, e)` trains one
 /// epoch and returns its mean loss.
@@ -173,35 +212,12 @@ pub(crate) fn run<M: Module>(
     for e in done..stage.epochs {
         let (trained, loss) = epoch(model, &mut optim, e)?;
         model = trained;
-        // The epoch's folder is complete before state.json names it.
-        let final_dir = stage.dir.join(format!("epoch-{}", e + 1));
-        let partial = stage.dir.join(format!(".epoch-{}.partial", e + 1));
-        if partial.exists() {
-            std::fs::remove_dir_all(&partial).map_err(io("remove", &partial))?;
-        }
-        std::fs::create_dir_all(&partial).map_err(io("create folder", &partial))?;
-        let mpath = partial.join("model.bpk");
-        model
-            .clone()
-            .save_file(&mpath)
-            .map_err(|err| Error::Checkpoint {
-                path: mpath.clone(),
-                message: err.to_string(),
-            })?;
-        let opath = partial.join("optim.bpk");
-        optim.save(&opath).map_err(|err| Error::Checkpoint {
-            path: opath.clone(),
-            message: err.to_string(),
-        })?;
-        if final_dir.exists() {
-            std::fs::remove_dir_all(&final_dir).map_err(io("remove", &final_dir))?;
-        }
-        std::fs::rename(&partial, &final_dir).map_err(io("rename into", &final_dir))?;
+        save_epoch(stage, e + 1, &model, &optim)?;
         state.epochs_done = e + 1;
         state.losses.push(loss);
         state
             .weights_sha256
-            .push(crate::stages::weights_sha256(&model));
+            .push(rdb_models::weights_sha256(&model));
         write_text(
             &stage.dir.join("state.json"),
             &serde_json::to_string_pretty(&state).map_err(|err| Error::Data(err.to_string()))?,
@@ -223,6 +239,15 @@ pub(crate) fn run<M: Module>(
         }
         stage.reporter.epoch_done(stage.name, e, loss);
     }
+    // A stage of no epochs hands on the weights it started from; they get a
+    // record all the same, so that every stage's final weights are a file.
+    if stage.epochs == 0 && !stage.model_path(0).exists() {
+        save_epoch(stage, 0, &model, &optim)?;
+    }
+    let weights_sha256 = match state.weights_sha256.last() {
+        Some(h) => h.clone(),
+        None => rdb_models::weights_sha256(&model),
+    };
     let report = StageReport {
         stage: stage.name.to_string(),
         outcome,
@@ -230,6 +255,9 @@ pub(crate) fn run<M: Module>(
         dir: stage.dir.clone(),
         epochs: stage.epochs,
         final_loss: state.losses.last().copied().unwrap_or(f64::NAN),
+        losses: state.losses,
+        record: stage.model_path(stage.epochs),
+        weights_sha256,
         seconds: start.elapsed().as_secs_f64(),
     };
     stage.reporter.stage_done(&report);

@@ -7,21 +7,21 @@
 //! downstream of it, and a killed run resumes from its last finished epoch.
 
 pub mod cache;
-mod config;
 mod data;
 mod stages;
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use burn::optim::AdamConfig;
 use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::prelude::*;
-use rdb_models::{AgentLstm, AgentLstmConfig, InfoVae, InfoVaeConfig, MdnRnn, MdnRnnConfig};
+use rdb_core::fold::{Contract, FOLD_FILE_VERSION, FoldFile, Role, StageEntry, TableHashes};
+use rdb_core::{BInputs, SceneTables, TrainConfig};
+use rdb_models::feed::{b_config, d_config, r_config, seed_init};
+use rdb_models::{AgentLstm, TrainedFold, encode_all};
 
 pub use cache::{Outcome, StageReport};
-pub use config::{BConfig, BInputs, DConfig, EvalConfig, OptimConfig, RConfig, Task, TrainConfig};
-pub use data::{SceneTables, agents_vector, frames_tensor};
-pub use stages::{encode_all, host_floats, weights_sha256};
 
 /// A failure of training, naming the stage, file or setting.
 #[derive(Debug, thiserror::Error)]
@@ -41,9 +41,6 @@ pub enum Error {
         /// The loss.
         value: f64,
     },
-    /// A table the fold needs is absent.
-    #[error("table not found: {} (run `just ingest` first)", .0.display())]
-    MissingTable(PathBuf),
     /// A checkpoint could not be written or read.
     #[error("checkpoint {}: {message}", path.display())]
     Checkpoint {
@@ -58,9 +55,12 @@ pub enum Error {
     /// The data cannot be trained on.
     #[error("data: {0}")]
     Data(String),
-    /// A shared-type failure (IO, tables).
+    /// A shared-type failure (IO, tables, config).
     #[error(transparent)]
     Core(#[from] rdb_core::Error),
+    /// A tensor could not be read back.
+    #[error(transparent)]
+    Models(#[from] rdb_models::Error),
 }
 
 /// The result type of this crate.
@@ -106,19 +106,6 @@ pub struct FoldReport {
     pub models: TrainedFold,
 }
 
-/// A fold's trained modules, ready for inference.
-#[derive(Debug, Clone)]
-pub struct TrainedFold {
-    /// R adapted to the test scene.
-    pub r: InfoVae,
-    /// D, adapted to the test scene if `d_adapt` ran.
-    pub d: MdnRnn,
-    /// Whether D reads noise in place of the agents (`D_unsup`).
-    pub d_noise: bool,
-    /// B for `b.inputs` first, then each ablation variant.
-    pub b: Vec<(BInputs, AgentLstm)>,
-}
-
 /// Trains the fold whose test scene is `fold`; `force` retrains from that stage on.
 pub fn train_fold(
     fold: &str,
@@ -140,40 +127,6 @@ pub fn train_scene_modules(
     reporter: &dyn Reporter,
 ) -> Result<FoldReport> {
     train(fold, config, paths, None, false, reporter)
-}
-
-/// `D_untrained`: D of `config`'s shape with the random weights its training
-/// would start from.
-pub fn untrained_d(config: &TrainConfig) -> MdnRnn {
-    let device = rdb_models::cpu_device();
-    stages::seed_init(&device, config.seed, STAGES[2]);
-    d_config(config).init(&device)
-}
-
-/// B reading `inputs` with the random weights its training would start from.
-pub fn untrained_b(config: &TrainConfig, inputs: BInputs) -> AgentLstm {
-    let device = rdb_models::cpu_device();
-    stages::seed_init(&device, config.seed, STAGES[3]);
-    b_config(config, inputs).init(&device)
-}
-
-fn d_config(config: &TrainConfig) -> MdnRnnConfig {
-    MdnRnnConfig::new()
-        .with_latent(config.r.latent)
-        .with_hidden(config.d.hidden)
-        .with_mixtures(config.d.mixtures)
-        .with_max_agents(config.max_agents)
-        .with_agent_embedding(config.d.agent_embedding)
-}
-
-fn b_config(config: &TrainConfig, inputs: BInputs) -> AgentLstmConfig {
-    AgentLstmConfig::new(inputs.scene_width(config.r.latent, config.d.hidden))
-        .with_embedding(config.b.embedding)
-        .with_hidden(config.b.hidden)
-        .with_residual(config.b.residual)
-        .with_scene_dropout(config.b.scene_dropout)
-        .with_scene_norm(config.b.scene_norm)
-        .with_relative(config.b.relative)
 }
 
 fn train(
@@ -204,7 +157,7 @@ fn train(
         .iter()
         .filter(|s| *s != fold)
         .map(|s| SceneTables::load(&paths.tables, s))
-        .collect::<Result<_>>()?;
+        .collect::<Result<_, _>>()?;
     scenes.push(SceneTables::load(&paths.tables, fold)?);
     let (train, test) = (&scenes[..scenes.len() - 1], &scenes[scenes.len() - 1]);
     let plain = rdb_models::cpu_device();
@@ -246,11 +199,8 @@ fn train(
         stages::batches(train_images.len(), config.r.optim.batch),
         r_section,
     );
-    stages::seed_init(&device, config.seed, STAGES[0]);
-    let r_init = InfoVaeConfig::new()
-        .with_latent(config.r.latent)
-        .with_mmd_weight(config.r.mmd_weight)
-        .init(&device);
+    seed_init(&device, config.seed, STAGES[0]);
+    let r_init = r_config(config).init(&device);
     let (r, report) = stages::fit_r(
         &stages::Run {
             stage: &r_stage,
@@ -262,7 +212,7 @@ fn train(
         r_init,
         &train_images,
     )?;
-    reports.push(report);
+    reports.push((Role::R, json(&r_config(config)), report));
 
     // R adapted to the test scene: images only, never positions.
     let adapt_n = ((test.len() as f64) * config.adapt_fraction).round() as usize;
@@ -295,7 +245,7 @@ fn train(
         r.clone(),
         &adapt_images,
     )?;
-    reports.push(report);
+    reports.push((Role::RAdapted, json(&r_config(config)), report));
     let r_adapted = r_adapted.valid();
 
     // D on the training scenes: R's latents and every agent's position;
@@ -385,17 +335,13 @@ fn train(
     let mut latents: Vec<Vec<Vec<f32>>> = if need_latents {
         train
             .iter()
-            .map(|s| stages::encode_all(&r_valid, &s.images, &plain))
-            .collect::<Result<_>>()?
+            .map(|s| encode_all(&r_valid, &s.images, &plain))
+            .collect::<Result<_, _>>()?
     } else {
         Vec::new()
     };
     if config.d_test_frames && !cache::will_reuse(&d_stage, forced(2)) {
-        latents.push(stages::encode_all(
-            &r_adapted,
-            &test.images[..adapt_n],
-            &plain,
-        )?);
+        latents.push(encode_all(&r_adapted, &test.images[..adapt_n], &plain)?);
     }
     let d_data = stages::DData {
         scenes: d_scenes,
@@ -413,7 +359,7 @@ fn train(
     };
     let d_optim = AdamConfig::new()
         .with_grad_clipping(Some(GradientClippingConfig::Value(config.d.clip as f32)));
-    stages::seed_init(&device, config.seed, STAGES[2]);
+    seed_init(&device, config.seed, STAGES[2]);
     let d_init = d_config(config).init(&device);
     let (d, report) = stages::fit_d(
         &stages::Run {
@@ -428,7 +374,7 @@ fn train(
         &d_data,
         &d_windows,
     )?;
-    reports.push(report);
+    reports.push((Role::D, json(&d_config(config)), report));
 
     let d_valid = d.valid();
     // One set of windows for every B that trains: D runs over them once.
@@ -442,7 +388,7 @@ fn train(
         Vec::new()
     } else {
         // D_unsup's noise for B's windows is drawn from the run's seed too.
-        stages::seed_init(&plain, config.seed, "b/windows");
+        seed_init(&plain, config.seed, "b/windows");
         let hidden = to_train.iter().any(|v| v.hidden);
         stages::b_windows(&b_data, &d_valid, hidden, &plain)?
     };
@@ -452,7 +398,7 @@ fn train(
         .zip(b_stages)
         .map(|(inputs, mut b_stage)| {
             b_stage.batches = stages::batches(b_trained_windows, config.b.optim.batch);
-            stages::seed_init(&device, config.seed, STAGES[3]);
+            seed_init(&device, config.seed, STAGES[3]);
             (inputs, b_stage, b_config(config, inputs).init(&device))
         })
         .collect();
@@ -488,7 +434,7 @@ fn train(
     let mut bs = Vec::new();
     for trained in b_trained {
         let (inputs, b, report) = trained?;
-        reports.push(report);
+        reports.push((Role::B { inputs }, json(&b_config(config, inputs)), report));
         bs.push((inputs, b));
     }
 
@@ -523,11 +469,7 @@ fn train(
             // D trained on these frames too (`d_test_frames`): encoded already.
             latents.split_off(train.len())
         } else {
-            vec![stages::encode_all(
-                &r_adapted,
-                &test.images[..adapt_n],
-                &plain,
-            )?]
+            vec![encode_all(&r_adapted, &test.images[..adapt_n], &plain)?]
         };
         let (adapted, report) = stages::fit_d(
             &stages::Run {
@@ -548,15 +490,29 @@ fn train(
             },
             &windows,
         )?;
-        reports.push(report);
+        reports.push((Role::DAdapted, json(&d_config(config)), report));
         adapted.valid()
     } else {
         d_valid
     };
 
+    let contract = if with_b {
+        Contract::Fold
+    } else {
+        Contract::SceneModules {
+            condition: &config.d.condition,
+        }
+    };
+    write_contract(
+        &contract.path(&paths.checkpoints, fold),
+        fold,
+        config,
+        &scenes,
+        &reports,
+    )?;
     Ok(FoldReport {
         fold: fold.to_string(),
-        stages: reports,
+        stages: reports.into_iter().map(|(_, _, r)| r).collect(),
         models: TrainedFold {
             r: r_adapted,
             d,
@@ -564,6 +520,57 @@ fn train(
             b: bs,
         },
     })
+}
+
+/// A module's Burn `Config` as the JSON the contract keeps.
+fn json<C: serde::Serialize>(config: &C) -> serde_json::Value {
+    serde_json::to_value(config).unwrap_or(serde_json::Value::Null)
+}
+
+/// Writes the fold's contract last, once every stage it names is complete,
+/// so that a report never reads a fold half trained.
+fn write_contract(
+    path: &std::path::Path,
+    fold: &str,
+    config: &TrainConfig,
+    scenes: &[SceneTables],
+    stages: &[(Role, serde_json::Value, StageReport)],
+) -> Result<()> {
+    let relative = |p: &std::path::Path| {
+        p.strip_prefix(path.parent().unwrap_or(std::path::Path::new("")))
+            .unwrap_or(p)
+            .to_path_buf()
+    };
+    let file = FoldFile {
+        version: FOLD_FILE_VERSION,
+        fold: fold.to_string(),
+        config: config.clone(),
+        tables: scenes
+            .iter()
+            .map(|s| {
+                let hashes = TableHashes {
+                    frames_sha256: s.frames_sha256.clone(),
+                    agents_sha256: s.agents_sha256.clone(),
+                };
+                (s.name.clone(), hashes)
+            })
+            .collect::<BTreeMap<_, _>>(),
+        stages: stages
+            .iter()
+            .map(|(role, module, r)| StageEntry {
+                stage: r.stage.clone(),
+                role: *role,
+                key: r.key.clone(),
+                dir: relative(&r.dir),
+                record: relative(&r.record),
+                weights_sha256: r.weights_sha256.clone(),
+                module: module.clone(),
+                epochs: r.epochs,
+                losses: r.losses.clone(),
+            })
+            .collect(),
+    };
+    Ok(file.save(path)?)
 }
 
 /// How one B does on a scene's windows (the fold's test scene unless asked
@@ -592,7 +599,7 @@ pub fn test_scores(
 ) -> Result<Vec<(&'static str, BScores)>> {
     let test = SceneTables::load(&paths.tables, scene)?;
     let device = rdb_models::cpu_device();
-    let latents = vec![stages::encode_all(&models.r, &test.images, &device)?];
+    let latents = vec![encode_all(&models.r, &test.images, &device)?];
     let data = stages::DData {
         scenes: std::slice::from_ref(&test),
         latents: &latents,
@@ -600,7 +607,7 @@ pub fn test_scores(
         max_agents: config.max_agents,
         noise: models.d_noise,
     };
-    stages::seed_init(&device, config.seed, "b/test_windows");
+    seed_init(&device, config.seed, "b/test_windows");
     let hidden = models.b.iter().any(|(v, _)| v.hidden);
     let windows = stages::b_windows(&data, &models.d, hidden, &device)?;
     models

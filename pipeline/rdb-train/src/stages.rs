@@ -16,22 +16,11 @@ use rdb_models::{
 };
 
 use crate::cache::{Stage, StageReport, run};
-use crate::config::{BConfig, BInputs, OptimConfig};
 use crate::data::{self, SceneTables, Window};
 use crate::{Error, Result};
-
-/// The seed of one epoch of one stage: a resumed run draws exactly what an
-/// uninterrupted one would have.
-fn epoch_seed(seed: u64, stage: &str, epoch: usize) -> u64 {
-    let digest = rdb_core::sha256_hex(format!("{seed}/{stage}/{epoch}").as_bytes());
-    u64::from_str_radix(&digest[..16], 16).unwrap_or(seed)
-}
-
-/// Seeds the device for a stage's fresh weights, so they depend on the
-/// run's seed and the stage alone.
-pub(crate) fn seed_init(device: &Device, seed: u64, stage: &str) {
-    device.seed(epoch_seed(seed, &format!("{stage}/init"), 0));
-}
+use rdb_core::config::{BConfig, BInputs, OptimConfig};
+use rdb_models::feed::epoch_seed;
+use rdb_models::{frames_tensor, host_floats};
 
 fn shuffled(n: usize, seed: u64) -> Vec<usize> {
     let mut order: Vec<usize> = (0..n).collect();
@@ -150,7 +139,7 @@ pub(crate) fn fit_r(
         |m, o, e| {
             epoch(ctx, optim, m, o, e, images.len(), |m, chunk| {
                 let batch: Vec<&[u8]> = chunk.iter().map(|&i| images[i]).collect();
-                let x = data::frames_tensor(&batch, device);
+                let x = frames_tensor(&batch, device);
                 let normal = || {
                     Tensor::<2>::random(
                         [batch.len(), latent],
@@ -167,26 +156,6 @@ pub(crate) fn fit_r(
     )
 }
 
-/// A tensor's values on the host, flattened.
-pub fn host_floats<const N: usize>(x: Tensor<N>) -> Result<Vec<f32>> {
-    x.into_data()
-        .try_to_vec::<f32>()
-        .map_err(|e| Error::Data(format!("{e:?}")))
-}
-
-/// Posterior means of every image, `[frames][latent]`.
-pub fn encode_all(r: &InfoVae, images: &[Vec<u8>], device: &Device) -> Result<Vec<Vec<f32>>> {
-    let mut out = Vec::with_capacity(images.len());
-    for chunk in images.chunks(64) {
-        let batch: Vec<&[u8]> = chunk.iter().map(Vec::as_slice).collect();
-        let (mu, _) = r.encode(data::frames_tensor(&batch, device));
-        let [n, l] = mu.dims();
-        let flat = host_floats(mu)?;
-        out.extend((0..n).map(|i| flat[i * l..(i + 1) * l].to_vec()));
-    }
-    Ok(out)
-}
-
 /// The inputs of D for a batch of windows: latents `[b, len, l]` and agents
 /// `[b, len - 1, a * 3]`, or standard normal noise of that shape for `D_unsup`.
 fn d_batch(windows: &[Window], d: &DData, len: usize, device: &Device) -> (Tensor<3>, Tensor<3>) {
@@ -200,7 +169,7 @@ fn d_batch(windows: &[Window], d: &DData, len: usize, device: &Device) -> (Tenso
             z.extend_from_slice(&latents[win.scene][win.start + t]);
             if t + 1 < len {
                 let off = (w * (len - 1) + t) * width;
-                data::agents_vector(
+                rdb_models::agents_vector(
                     &scenes[win.scene].agents[win.start + t],
                     max_agents,
                     &mut a[off..off + width],
@@ -462,22 +431,6 @@ pub(crate) fn b_scores(
         step_error: error / count / f64::from(OFFSET_SCALE),
         scene_activity: model.uses_scene().then(|| active / rows),
     })
-}
-
-/// SHA-256 of a module's weights: every float parameter's values in visit
-/// order. The checkpoint files themselves carry random parameter ids, so
-/// two runs with the same seed write the same weights in different bytes.
-pub fn weights_sha256<M: Module>(model: &M) -> String {
-    struct Collect(Vec<u8>);
-    impl burn::module::ModuleVisitor for Collect {
-        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
-            let data = param.val().into_data();
-            self.0.extend_from_slice(data.as_bytes());
-        }
-    }
-    let mut c = Collect(Vec::new());
-    model.visit(&mut c);
-    rdb_core::sha256_hex(&c.0)
 }
 
 #[cfg(test)]

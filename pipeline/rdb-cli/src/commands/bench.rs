@@ -149,7 +149,8 @@ fn bench_report(args: ReportBenchArgs) -> anyhow::Result<()> {
     let r = rdb_bench::bench_report(&rdb_bench::ReportBenchConfig {
         fold: args.fold.clone(),
         config: args.inputs.config()?,
-        train: paths.train,
+        tables: paths.tables,
+        checkpoints: paths.checkpoints,
         logs: paths.logs,
         manifest: paths.manifest,
     })?;

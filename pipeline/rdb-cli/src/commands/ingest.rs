@@ -2,7 +2,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use rayon::prelude::*;
-use rdb_ingest::{IngestOutputs, IngestSummary, Job, Manifest, RecordingEntry, SceneEntry};
+use rdb_core::{Manifest, RecordingEntry, SceneEntry};
+use rdb_ingest::{IngestOutputs, IngestSummary, Job};
 
 use crate::progress::{bar, print_table};
 
@@ -76,9 +77,10 @@ impl IngestCommand {
                     protocol: self.protocol.clone(),
                 })]
             }
-            _ => Manifest::load(&self.manifest)
-                .with_context(|| format!("reading manifest {}", self.manifest.display()))?
-                .jobs(),
+            _ => rdb_ingest::jobs(
+                &Manifest::load(&self.manifest)
+                    .with_context(|| format!("reading manifest {}", self.manifest.display()))?,
+            ),
         };
         let progress = bar(jobs.len(), "ingest");
         let started = std::time::Instant::now();

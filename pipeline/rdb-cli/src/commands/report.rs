@@ -1,15 +1,15 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use rdb_core::{Contract, Task, TrainConfig};
 use rdb_report::ReportPaths;
-use rdb_train::{Task, TrainConfig, TrainPaths};
 
 use crate::progress::{StageBars, print_table};
 
 /// Predict and score trained folds; write review logs, metrics.json, figures and the report.
 #[derive(Debug, clap::Args)]
 pub(crate) struct ReportCommand {
-    /// Folds (test scenes) to report, or `all`; by default every fold with checkpoints.
+    /// Folds (test scenes) to report, or `all`; by default every trained fold (one with a `fold.json`).
     #[arg(long, value_delimiter = ',')]
     fold: Vec<String>,
     /// The run's name: outputs go to `<reports>/<run>`.
@@ -53,7 +53,7 @@ pub(crate) struct DataArgs {
     /// The manifest naming each benchmark log's test set.
     #[arg(long, default_value = "recordings/manifest.toml")]
     manifest: PathBuf,
-    /// Checkpoint root.
+    /// Checkpoint root, as `rdb train` wrote it (read only).
     #[arg(long, default_value = "checkpoints")]
     pub(crate) checkpoints: PathBuf,
 }
@@ -62,10 +62,8 @@ impl DataArgs {
     /// The report stage's paths, writing to `out`.
     pub(crate) fn paths(&self, out: PathBuf) -> ReportPaths {
         ReportPaths {
-            train: TrainPaths {
-                tables: self.tables.clone(),
-                checkpoints: self.checkpoints.clone(),
-            },
+            tables: self.tables.clone(),
+            checkpoints: self.checkpoints.clone(),
             logs: self.logs.clone(),
             manifest: self.manifest.clone(),
             out,
@@ -95,7 +93,11 @@ impl ReportCommand {
             [] => config
                 .scenes
                 .iter()
-                .filter(|s| self.inputs.data.checkpoints.join(s).is_dir())
+                .filter(|s| {
+                    Contract::Fold
+                        .path(&self.inputs.data.checkpoints, s)
+                        .is_file()
+                })
                 .cloned()
                 .collect(),
             [all] if all == "all" => config.scenes.clone(),
@@ -111,8 +113,7 @@ impl ReportCommand {
         let best = format!("rdb@best{}", config.eval.samples);
         for fold in &folds {
             let bars = StageBars::default();
-            let r = rdb_report::report_fold(fold, &config, &paths, &bars)
-                .with_context(|| format!("reporting fold {fold}"))?;
+            let r = rdb_report::report_fold(fold, &config, &paths, &bars)?;
             for (protocol, models) in &r.metrics {
                 // The longest horizon the protocol scores.
                 let Some(h) = models

@@ -1,7 +1,8 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use rdb_train::{Outcome, Task, TrainConfig, TrainPaths};
+use rdb_core::{Task, TrainConfig};
+use rdb_train::{Outcome, TrainPaths};
 
 use crate::progress::{StageBars, print_table};
 

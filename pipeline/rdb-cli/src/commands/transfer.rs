@@ -1,13 +1,15 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use rdb_core::{Task, TrainConfig};
 use rdb_report::{TRANSFER_ROWS, TransferTask};
-use rdb_train::{Task, TrainConfig};
+use rdb_train::TrainPaths;
 
 use super::report::DataArgs;
 use crate::progress::{StageBars, print_table};
 
 /// The transfer experiment (Table III): B from one task predicts the other.
+/// Trains what its rows need through the train stage, then reports them.
 #[derive(Debug, clap::Args)]
 pub(crate) struct TransferCommand {
     /// Target task: `robot` (crowd to robot), `crowd` (robot to crowd) or `both`.
@@ -72,10 +74,20 @@ impl TransferCommand {
         } else {
             self.rows.clone()
         };
+        rdb_report::check_transfer_rows(&rows)?;
         let paths = self.data.paths(self.reports.join(&self.run));
+        let train = TrainPaths {
+            tables: paths.tables.clone(),
+            checkpoints: paths.checkpoints.clone(),
+        };
         let mut table = Vec::new();
         for (source, target) in directions {
             let bars = StageBars::default();
+            rdb_train::train_fold(&source.fold, &source.config, &train, None, &bars)?;
+            rdb_train::train_fold(&target.fold, &target.config, &train, None, &bars)?;
+            for config in rdb_report::scene_module_configs(source, target, &rows) {
+                rdb_train::train_scene_modules(&target.fold, &config, &train, &bars)?;
+            }
             let r = rdb_report::transfer(source, target, &rows, &paths, &bars)
                 .with_context(|| format!("transfer from {} to {}", source.name, target.name))?;
             let h = r.horizon().to_string();

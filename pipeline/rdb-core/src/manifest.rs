@@ -55,12 +55,12 @@ pub struct RecordingEntry {
 impl Manifest {
     /// Reads a manifest and makes its paths relative to the working directory.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| rdb_core::Error::Io {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
             op: "read",
             path: path.to_path_buf(),
             source: e,
         })?;
-        let mut m: Manifest = toml::from_str(&text).map_err(|e| Error::Config {
+        let mut m: Manifest = toml::from_str(&text).map_err(|e| Error::Manifest {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
@@ -79,7 +79,7 @@ impl Manifest {
             .collect();
         names.sort_unstable();
         if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            return Err(Error::Config {
+            return Err(Error::Manifest {
                 path: path.to_path_buf(),
                 message: format!("log name {:?} appears twice", w[0]),
             });

@@ -231,7 +231,7 @@ impl Default for TrainConfig {
 }
 
 /// What B reads, parsed from `b.inputs`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct BInputs {
     /// R's latent `l_t`.
     pub latent: bool,
@@ -370,7 +370,7 @@ impl TrainConfig {
             .map_err(|e| Error::Config(format!("the {task:?} task's defaults: {e}")))?;
         merge(&mut table, task_table);
         if let Some(path) = file {
-            let text = std::fs::read_to_string(path).map_err(|e| rdb_core::Error::Io {
+            let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
                 op: "read",
                 path: path.to_path_buf(),
                 source: e,

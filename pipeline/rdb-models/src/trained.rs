@@ -1,0 +1,118 @@
+//! A trained fold's modules, rebuilt from its contract file: each module's
+//! `Config` and saved record, as `rdb train` left them.
+
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use rdb_core::fold::{FoldError, FoldFile, Role, StageEntry};
+use rdb_core::{BInputs, TrainConfig};
+
+use crate::{AgentLstm, AgentLstmConfig, InfoVae, InfoVaeConfig, MdnRnn, MdnRnnConfig};
+
+/// A fold's trained modules, ready for inference.
+#[derive(Debug, Clone)]
+pub struct TrainedFold {
+    /// R adapted to the test scene.
+    pub r: InfoVae,
+    /// D, adapted to the test scene if `d_adapt` ran.
+    pub d: MdnRnn,
+    /// Whether D reads noise in place of the agents (`D_unsup`).
+    pub d_noise: bool,
+    /// B for `b.inputs` first, then each ablation variant.
+    pub b: Vec<(BInputs, AgentLstm)>,
+}
+
+/// A contract file, read and checked against the settings asked for, with
+/// the folder its stage paths are relative to.
+#[derive(Debug, Clone)]
+pub struct FoldContract {
+    /// The contract.
+    pub file: FoldFile,
+    /// Its folder.
+    pub dir: PathBuf,
+}
+
+impl FoldContract {
+    /// Reads the contract at `path` for `fold` and checks it trained with
+    /// `config` (all but `eval`).
+    pub fn open(path: &Path, fold: &str, config: &TrainConfig) -> Result<Self, FoldError> {
+        let file = FoldFile::load(path, fold)?;
+        file.check_settings(config)?;
+        Ok(Self {
+            file,
+            dir: path.parent().unwrap_or(Path::new(".")).to_path_buf(),
+        })
+    }
+
+    /// Rebuilds every module the fold predicts with.
+    pub fn load(&self) -> Result<TrainedFold, FoldError> {
+        let f = &self.file;
+        let r = self.module::<InfoVaeConfig, _>(self.entry(Role::RAdapted)?, |c, d| c.init(d))?;
+        let d_entry = match f.stage(Role::DAdapted) {
+            Some(e) => e,
+            None => self.entry(Role::D)?,
+        };
+        let d = self.module::<MdnRnnConfig, _>(d_entry, |c, d| c.init(d))?;
+        let b = f
+            .stages
+            .iter()
+            .filter_map(|e| match e.role {
+                Role::B { inputs } => Some((inputs, e)),
+                _ => None,
+            })
+            .map(|(inputs, e)| {
+                Ok((
+                    inputs,
+                    self.module::<AgentLstmConfig, _>(e, |c, d| c.init(d))?,
+                ))
+            })
+            .collect::<Result<_, FoldError>>()?;
+        Ok(TrainedFold {
+            r,
+            d,
+            d_noise: f.config.d.noise(),
+            b,
+        })
+    }
+
+    fn entry(&self, role: Role) -> Result<&StageEntry, FoldError> {
+        self.file.stage(role).ok_or_else(|| FoldError::BadStage {
+            fold: self.file.fold.clone(),
+            stage: format!("{role:?}"),
+            message: "the contract lists no such stage".to_string(),
+        })
+    }
+
+    /// One module: its `Config` from the contract, its weights from the
+    /// record, checked against the hash training recorded.
+    fn module<C, M>(
+        &self,
+        e: &StageEntry,
+        init: impl Fn(&C, &burn::prelude::Device) -> M,
+    ) -> Result<M, FoldError>
+    where
+        C: serde::de::DeserializeOwned,
+        M: Module,
+    {
+        let bad = |message: String| FoldError::BadStage {
+            fold: self.file.fold.clone(),
+            stage: e.stage.clone(),
+            message,
+        };
+        let config: C = serde_json::from_value(e.module.clone())
+            .map_err(|err| bad(format!("module config: {err}")))?;
+        let device = crate::cpu_device();
+        let path = self.dir.join(&e.record);
+        let model = init(&config, &device)
+            .try_load_file(&path)
+            .map_err(|err| bad(format!("{}: {err}", path.display())))?;
+        let hash = crate::weights_sha256(&model);
+        if hash != e.weights_sha256 {
+            return Err(bad(format!(
+                "{} holds other weights than the contract names",
+                path.display()
+            )));
+        }
+        Ok(model)
+    }
+}
