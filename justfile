@@ -1,6 +1,7 @@
 # The project's task entry point: every recipe calls the rdb CLI (or cargo).
 # All recipes share cargo's dev profile (dependencies at opt-level 3), so the
-# dependency tree compiles once for tests, recipes and benchmarks.
+# dependency tree compiles once for tests, recipes and benchmarks. `./just`
+# runs these recipes with a pinned `just` it installs on first use.
 
 set shell := ["bash", "-euo", "pipefail", "-c"]
 
@@ -38,12 +39,17 @@ train-all *args="":
 report *args="":
     {{rdb}} report {{args}}
 
-# Report every leave-one-out fold, training those not yet trained.
+# Train and report every leave-one-out fold (ARGS are settings both take: --set, --config).
 report-all *args="":
+    {{rdb}} train --fold all {{args}}
     {{rdb}} report --fold all {{args}}
 
-# The main job on the default data: ingest, train the default fold, report it.
-run: ingest train report
+# Build the CLI with cargo's progress shown (the first build takes 15-20 minutes on 2 cores).
+build:
+    cargo build --bin rdb
+
+# The main job on the default data: build, ingest, train the default fold, report it.
+run: build ingest train report
 
 # The robot task: train on the clockwise configurations, report the anticlockwise one.
 robot *args="":
@@ -54,9 +60,8 @@ robot *args="":
 transfer *args="":
     {{rdb}} transfer {{args}}
 
-# The paper's second experiment from a fresh checkout: ingest, the robot fold's report, then Table III.
-robot-transfer: ingest
-    {{rdb}} report --task robot --fold robot_acw
+# The paper's second experiment from a fresh checkout: ingest, the robot fold, then Table III.
+robot-transfer: ingest robot
     {{rdb}} transfer
 
 # Benchmark ingest and frames steps, with OpenCV's CLAHE beside ours.
@@ -72,11 +77,12 @@ build-tch python:
     PATH="$(dirname {{python}}):$PATH" LIBTORCH_USE_PYTORCH=1 CARGO_TARGET_DIR=target-tch \
         cargo build --bin rdb --features rdb-models/tch
 
-# Unit and end-to-end tests, then the interop tests on the default logs and tables.
+# Unit, end-to-end and interop tests; tests/setup first installs what only tests need (ffmpeg, .venv).
 test:
-    cargo test --workspace
-    just ingest
-    python3 -m pytest -q tests/interop
+    tests/setup
+    PATH="$PWD/.venv/bin:$PATH" cargo test --workspace
+    {{just_executable()}} ingest
+    .venv/bin/python -m pytest -q tests/interop
 
 # Formatting and lints, as CI would want them.
 lint:
