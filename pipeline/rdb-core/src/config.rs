@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::{Error, Result};
 
 /// Every hyper-parameter of a training run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
     /// Seed of every random draw (weights, noise, shuffling).
@@ -45,7 +45,7 @@ pub struct TrainConfig {
 }
 
 /// How `rdb report` predicts.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EvalConfig {
     /// Sampled futures per agent and window (best-of-N uses all of them).
@@ -64,7 +64,7 @@ pub struct EvalConfig {
 }
 
 /// Epochs, batch and learning rate of a stage.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct OptimConfig {
     /// Passes over the stage's data.
@@ -76,7 +76,7 @@ pub struct OptimConfig {
 }
 
 /// R's settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RConfig {
     /// Latent size (96 crowds, 32 robot).
@@ -89,7 +89,7 @@ pub struct RConfig {
 }
 
 /// D's settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DConfig {
     /// LSTM units.
@@ -109,7 +109,7 @@ pub struct DConfig {
 }
 
 /// B's settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BConfig {
     /// What B reads besides the position: `s`, `s,l`, `s,h` or `s,l,h`.
@@ -231,7 +231,7 @@ impl Default for TrainConfig {
 }
 
 /// What B reads, parsed from `b.inputs`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct BInputs {
     /// R's latent `l_t`.
     pub latent: bool,

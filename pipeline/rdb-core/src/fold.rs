@@ -40,7 +40,7 @@ impl Contract<'_> {
 }
 
 /// The part a stage's module plays in the fold.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Role {
     /// R on the training scenes.
@@ -59,7 +59,7 @@ pub enum Role {
 }
 
 /// One finished stage: where its weights are and how they were made.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StageEntry {
     /// The stage's name (`r`, `r_adapt`, `d`, `b`, `b_s`, ..., `d_adapt`).
@@ -83,7 +83,7 @@ pub struct StageEntry {
 }
 
 /// The SHA-256 of one scene's two tables, as training read them.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TableHashes {
     /// The frames table.
@@ -93,7 +93,7 @@ pub struct TableHashes {
 }
 
 /// A trained fold, as `rdb train` leaves it for `rdb report`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FoldFile {
     /// [`FOLD_FILE_VERSION`] when written.
@@ -255,6 +255,15 @@ impl FoldFile {
     }
 }
 
+/// The JSON Schema of `fold.json`, generated from [`FoldFile`]: what
+/// `schemas/rdb.Fold.json` holds (a test keeps the two equal).
+pub fn schema() -> String {
+    let schema = schemars::schema_for!(FoldFile);
+    let mut text = serde_json::to_string_pretty(&schema).unwrap_or_default();
+    text.push('\n');
+    text
+}
+
 fn toml_value(config: &TrainConfig) -> toml::Value {
     toml::Value::try_from(config).unwrap_or(toml::Value::Table(toml::Table::new()))
 }
@@ -358,6 +367,29 @@ mod tests {
         f.version = FOLD_FILE_VERSION;
         f.save(&path).unwrap();
         assert_eq!(FoldFile::load(&path, "eth").unwrap(), f);
+    }
+
+    #[test]
+    fn the_committed_schema_is_the_generated_one() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schemas/rdb.Fold.json");
+        // `RDB_WRITE_SCHEMAS=1 cargo test -p rdb-core` writes it anew.
+        if std::env::var_os("RDB_WRITE_SCHEMAS").is_some() {
+            std::fs::write(&path, schema()).unwrap();
+        }
+        let committed = std::fs::read_to_string(&path).unwrap_or_default();
+        assert!(
+            committed == schema(),
+            "{} is not the schema FoldFile generates: run RDB_WRITE_SCHEMAS=1 cargo test -p rdb-core",
+            path.display()
+        );
+        // The schema describes a real contract.
+        let file = serde_json::to_value(file(TrainConfig::default())).unwrap();
+        for key in ["version", "fold", "config", "tables", "stages"] {
+            assert!(
+                file.get(key).is_some() && committed.contains(&format!("\"{key}\"")),
+                "{key}"
+            );
+        }
     }
 
     #[test]
