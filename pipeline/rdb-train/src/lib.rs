@@ -78,13 +78,66 @@ pub trait Reporter: Sync {
     fn stage_done(&self, _report: &StageReport) {}
 }
 
-/// The stages in order. B trains with the unadapted D (its training scenes'
-/// dynamics), so `d_adapt` comes last and nothing trains downstream of it.
-pub const STAGES: [&str; 5] = ["r", "r_adapt", "d", "b", "d_adapt"];
+/// A fold's training stages, in the order they run (and `--force` counts).
+/// B trains with the unadapted D (its training scenes' dynamics), so
+/// `d_adapt` comes last and nothing trains downstream of it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Stage {
+    /// R on the training scenes' frames.
+    R,
+    /// R adapted to the test scene's frames.
+    RAdapt,
+    /// D on the training scenes.
+    D,
+    /// B (and its ablation variants) on the training scenes, D frozen.
+    B,
+    /// D adapted to the test scene's frames.
+    DAdapt,
+}
 
-/// Code versions: bump one when its training code changes what it computes,
-/// so that cached checkpoints of that stage (and downstream) are retrained.
-const CODE_VERSION: [u32; 5] = [1, 1, 1, 2, 1];
+impl Stage {
+    /// Every stage, in order.
+    pub const ALL: [Self; 5] = [Self::R, Self::RAdapt, Self::D, Self::B, Self::DAdapt];
+
+    /// The name in checkpoint folders, keys and `--force`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::R => "r",
+            Self::RAdapt => "r_adapt",
+            Self::D => "d",
+            Self::B => "b",
+            Self::DAdapt => "d_adapt",
+        }
+    }
+
+    /// Bump a stage's version when its training code changes what it
+    /// computes, so that its cached checkpoints (and those downstream) retrain.
+    fn code_version(self) -> u32 {
+        match self {
+            Self::B => 2,
+            Self::R | Self::RAdapt | Self::D | Self::DAdapt => 1,
+        }
+    }
+
+    /// The stage's cache key over `inputs` (see [`cache::stage_key`]).
+    fn key(self, inputs: &[&str]) -> String {
+        cache::stage_key(self.name(), self.code_version(), inputs)
+    }
+}
+
+impl std::str::FromStr for Stage {
+    type Err = Error;
+
+    fn from_str(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|s| s.name() == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|s| s.name()).collect();
+                Error::Config(format!("stage {name:?}: the stages are {names:?}"))
+            })
+    }
+}
 
 /// Where training reads and writes.
 #[derive(Debug, Clone)]
@@ -111,7 +164,7 @@ pub fn train_fold(
     fold: &str,
     config: &TrainConfig,
     paths: &TrainPaths,
-    force: Option<&str>,
+    force: Option<Stage>,
     reporter: &dyn Reporter,
 ) -> Result<FoldReport> {
     train(fold, config, paths, force, true, reporter)
@@ -133,7 +186,7 @@ fn train(
     fold: &str,
     config: &TrainConfig,
     paths: &TrainPaths,
-    force: Option<&str>,
+    force: Option<Stage>,
     with_b: bool,
     reporter: &dyn Reporter,
 ) -> Result<FoldReport> {
@@ -143,14 +196,7 @@ fn train(
             config.scenes
         )));
     }
-    let force_from = match force {
-        None => STAGES.len(),
-        Some(f) => STAGES
-            .iter()
-            .position(|s| *s == f)
-            .ok_or_else(|| Error::Config(format!("--force {f:?}: stages are {STAGES:?}")))?,
-    };
-    let forced = |i: usize| i >= force_from;
+    let forced = |s: Stage| force.is_some_and(|f| s >= f);
     // The training scenes, then the test scene: D may read all of them.
     let mut scenes: Vec<SceneTables> = config
         .scenes
@@ -164,15 +210,15 @@ fn train(
     let device = plain.clone().autodiff();
     let seed = config.seed.to_string();
     let stage =
-        |i: usize, key: String, epochs: usize, batches: usize, section: String| cache::Stage {
-            name: STAGES[i],
-            dir: cache::Stage::dir_for(&paths.checkpoints, fold, STAGES[i], &key),
+        |s: Stage, key: String, epochs: usize, batches: usize, section: String| cache::Stage {
+            name: s.name(),
+            dir: cache::Stage::dir_for(&paths.checkpoints, fold, s.name(), &key),
             key,
             epochs,
             batches,
             config_toml: format!(
                 "# stage {} of fold {fold}\n{section}\n# whole run config\n{}",
-                STAGES[i],
+                s.name(),
                 config.to_toml()
             ),
             reporter,
@@ -187,24 +233,20 @@ fn train(
         .collect();
     let r_section = section(&config.r);
     let hashes: Vec<&str> = train.iter().map(|s| s.frames_sha256.as_str()).collect();
-    let r_key = cache::stage_key(
-        STAGES[0],
-        CODE_VERSION[0],
-        &[&[seed.as_str(), r_section.as_str()][..], &hashes].concat(),
-    );
+    let r_key = Stage::R.key(&[&[seed.as_str(), r_section.as_str()][..], &hashes].concat());
     let r_stage = stage(
-        0,
+        Stage::R,
         r_key.clone(),
         config.r.optim.epochs,
         stages::batches(train_images.len(), config.r.optim.batch),
         r_section,
     );
-    seed_init(&device, config.seed, STAGES[0]);
+    seed_init(&device, config.seed, Stage::R.name());
     let r_init = r_config(config).init(&device);
     let (r, report) = stages::fit_r(
         &stages::Run {
             stage: &r_stage,
-            force: forced(0),
+            force: forced(Stage::R),
             device: &device,
             seed: config.seed,
         },
@@ -222,13 +264,9 @@ fn train(
         section(&config.adapt),
         config.adapt_fraction
     );
-    let adapt_key = cache::stage_key(
-        STAGES[1],
-        CODE_VERSION[1],
-        &[&seed, &adapt_section, &r_key, &test.frames_sha256],
-    );
+    let adapt_key = Stage::RAdapt.key(&[&seed, &adapt_section, &r_key, &test.frames_sha256]);
     let adapt_stage = stage(
-        1,
+        Stage::RAdapt,
         adapt_key.clone(),
         config.adapt.epochs,
         stages::batches(adapt_n, config.adapt.batch),
@@ -237,7 +275,7 @@ fn train(
     let (r_adapted, report) = stages::fit_r(
         &stages::Run {
             stage: &adapt_stage,
-            force: forced(1),
+            force: forced(Stage::RAdapt),
             device: &device,
             seed: config.seed,
         },
@@ -273,7 +311,7 @@ fn train(
     if config.d_test_frames {
         d_inputs.extend([adapt_key.as_str(), test.frames_sha256.as_str()]);
     }
-    let d_key = cache::stage_key(STAGES[2], CODE_VERSION[2], &d_inputs);
+    let d_key = Stage::D.key(&d_inputs);
     let d_scenes = if config.d_test_frames {
         &scenes[..]
     } else {
@@ -285,7 +323,7 @@ fn train(
         d_windows.extend(data::windows_in(train.len(), adapt_n, len));
     }
     let d_stage = stage(
-        2,
+        Stage::D,
         d_key.clone(),
         config.d.optim.epochs,
         stages::batches(d_windows.len(), config.d.optim.batch),
@@ -309,9 +347,7 @@ fn train(
         .enumerate()
         .map(|(i, v)| {
             let b_section = section(&config.b.for_inputs(*v));
-            let key = cache::stage_key(
-                STAGES[3],
-                CODE_VERSION[3],
+            let key = Stage::B.key(
                 &[
                     &[
                         seed.as_str(),
@@ -323,14 +359,16 @@ fn train(
                 ]
                 .concat(),
             );
-            let mut st = stage(3, key, config.b.optim.epochs, 0, b_section);
+            let mut st = stage(Stage::B, key, config.b.optim.epochs, 0, b_section);
             st.name = b_stage_name(i, *v);
             st.dir = cache::Stage::dir_for(&paths.checkpoints, fold, st.name, &st.key);
             st
         })
         .collect();
-    let need_latents = !cache::will_reuse(&d_stage, forced(2))
-        || b_stages.iter().any(|st| !cache::will_reuse(st, forced(3)));
+    let need_latents = !cache::will_reuse(&d_stage, forced(Stage::D))
+        || b_stages
+            .iter()
+            .any(|st| !cache::will_reuse(st, forced(Stage::B)));
     let r_valid = r.valid();
     let mut latents: Vec<Vec<Vec<f32>>> = if need_latents {
         train
@@ -340,7 +378,7 @@ fn train(
     } else {
         Vec::new()
     };
-    if config.d_test_frames && !cache::will_reuse(&d_stage, forced(2)) {
+    if config.d_test_frames && !cache::will_reuse(&d_stage, forced(Stage::D)) {
         latents.push(encode_all(&r_adapted, &test.images[..adapt_n], &plain)?);
     }
     let d_data = stages::DData {
@@ -359,12 +397,12 @@ fn train(
     };
     let d_optim = AdamConfig::new()
         .with_grad_clipping(Some(GradientClippingConfig::Value(config.d.clip as f32)));
-    seed_init(&device, config.seed, STAGES[2]);
+    seed_init(&device, config.seed, Stage::D.name());
     let d_init = d_config(config).init(&device);
     let (d, report) = stages::fit_d(
         &stages::Run {
             stage: &d_stage,
-            force: forced(2),
+            force: forced(Stage::D),
             device: &device,
             seed: config.seed,
         },
@@ -381,7 +419,7 @@ fn train(
     let to_train: Vec<BInputs> = variants
         .iter()
         .zip(&b_stages)
-        .filter(|(_, st)| !cache::will_reuse(st, forced(3)))
+        .filter(|(_, st)| !cache::will_reuse(st, forced(Stage::B)))
         .map(|(v, _)| *v)
         .collect();
     let b_windows = if to_train.is_empty() {
@@ -398,7 +436,7 @@ fn train(
         .zip(b_stages)
         .map(|(inputs, mut b_stage)| {
             b_stage.batches = stages::batches(b_trained_windows, config.b.optim.batch);
-            seed_init(&device, config.seed, STAGES[3]);
+            seed_init(&device, config.seed, Stage::B.name());
             (inputs, b_stage, b_config(config, inputs).init(&device))
         })
         .collect();
@@ -418,7 +456,7 @@ fn train(
             stages::fit_b(
                 &stages::Run {
                     stage: &b_stage,
-                    force: forced(3),
+                    force: forced(Stage::B),
                     device: &device,
                     seed: config.seed,
                 },
@@ -451,19 +489,15 @@ fn train(
             config.max_agents,
             config.adapt_fraction
         );
-        let key = cache::stage_key(
-            STAGES[4],
-            CODE_VERSION[4],
-            &[&seed, &section, &d_key, &adapt_key, &test.frames_sha256],
-        );
+        let key = Stage::DAdapt.key(&[&seed, &section, &d_key, &adapt_key, &test.frames_sha256]);
         let st = stage(
-            4,
+            Stage::DAdapt,
             key,
             config.d_adapt.epochs,
             stages::batches(windows.len(), config.d_adapt.batch),
             section,
         );
-        let test_latents = if cache::will_reuse(&st, forced(4)) {
+        let test_latents = if cache::will_reuse(&st, forced(Stage::DAdapt)) {
             Vec::new()
         } else if latents.len() > train.len() {
             // D trained on these frames too (`d_test_frames`): encoded already.
@@ -474,7 +508,7 @@ fn train(
         let (adapted, report) = stages::fit_d(
             &stages::Run {
                 stage: &st,
-                force: forced(4),
+                force: forced(Stage::DAdapt),
                 device: &device,
                 seed: config.seed,
             },
@@ -625,7 +659,7 @@ pub fn test_scores(
 /// then `b_s`, `b_s_l`, `b_s_h` for the ablation variants.
 fn b_stage_name(i: usize, v: BInputs) -> &'static str {
     if i == 0 {
-        return STAGES[3];
+        return Stage::B.name();
     }
     match (v.latent, v.hidden) {
         (false, false) => "b_s",
@@ -644,5 +678,20 @@ mod erased {
         fn toml(&self) -> String {
             toml::to_string(self).unwrap_or_default()
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stages_parse_by_name_and_run_in_order() {
+        for s in Stage::ALL {
+            assert_eq!(s.name().parse::<Stage>().unwrap(), s);
+        }
+        assert!(Stage::ALL.windows(2).all(|w| w[0] < w[1]));
+        let err = "bb".parse::<Stage>().unwrap_err().to_string();
+        assert!(err.contains("\"bb\"") && err.contains("r_adapt"), "{err}");
     }
 }

@@ -23,7 +23,7 @@ pub(crate) struct TrainCommand {
     sets: Vec<String>,
     /// Retrain from this stage on (r, r_adapt, d, b), even if cached.
     #[arg(long)]
-    force: Option<String>,
+    force: Option<rdb_train::Stage>,
     /// Folder of the frame and agent tables.
     #[arg(long, default_value = "recordings/tables")]
     tables: PathBuf,
@@ -60,9 +60,8 @@ impl TrainCommand {
         for fold in folds {
             let started = std::time::Instant::now();
             let bars = StageBars::default();
-            let report =
-                rdb_train::train_fold(&fold, &config, &paths, self.force.as_deref(), &bars)
-                    .with_context(|| format!("training fold {fold}"))?;
+            let report = rdb_train::train_fold(&fold, &config, &paths, self.force, &bars)
+                .with_context(|| format!("training fold {fold}"))?;
             let scene = self.score_scene.as_deref().unwrap_or(&fold);
             let test = rdb_train::test_scores(scene, &config, &paths, &report.models)
                 .with_context(|| format!("scoring fold {fold}'s B on scene {scene}"))?;
