@@ -1,7 +1,7 @@
 //! `checkpoints/<fold>/fold.json`: the contract between training and the
 //! report. Training writes it last, once every stage it lists is complete;
 //! the report loads the modules it names and never trains. Its schema is
-//! `schemas/rdb.Fold.json`.
+//! `schemas/rdb.Fold.json`, generated from these types (`crate::schemas`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -95,6 +95,7 @@ pub struct TableHashes {
 /// A trained fold, as `rdb train` leaves it for `rdb report`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
+#[schemars(title = "rdb.Fold")]
 pub struct FoldFile {
     /// [`FOLD_FILE_VERSION`] when written.
     pub version: u32,
@@ -255,15 +256,6 @@ impl FoldFile {
     }
 }
 
-/// The JSON Schema of `fold.json`, generated from [`FoldFile`]: what
-/// `schemas/rdb.Fold.json` holds (a test keeps the two equal).
-pub fn schema() -> String {
-    let schema = schemars::schema_for!(FoldFile);
-    let mut text = serde_json::to_string_pretty(&schema).unwrap_or_default();
-    text.push('\n');
-    text
-}
-
 fn toml_value(config: &TrainConfig) -> toml::Value {
     toml::Value::try_from(config).unwrap_or(toml::Value::Table(toml::Table::new()))
 }
@@ -367,29 +359,6 @@ mod tests {
         f.version = FOLD_FILE_VERSION;
         f.save(&path).unwrap();
         assert_eq!(FoldFile::load(&path, "eth").unwrap(), f);
-    }
-
-    #[test]
-    fn the_committed_schema_is_the_generated_one() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schemas/rdb.Fold.json");
-        // `RDB_WRITE_SCHEMAS=1 cargo test -p rdb-core` writes it anew.
-        if std::env::var_os("RDB_WRITE_SCHEMAS").is_some() {
-            std::fs::write(&path, schema()).unwrap();
-        }
-        let committed = std::fs::read_to_string(&path).unwrap_or_default();
-        assert!(
-            committed == schema(),
-            "{} is not the schema FoldFile generates: run RDB_WRITE_SCHEMAS=1 cargo test -p rdb-core",
-            path.display()
-        );
-        // The schema describes a real contract.
-        let file = serde_json::to_value(file(TrainConfig::default())).unwrap();
-        for key in ["version", "fold", "config", "tables", "stages"] {
-            assert!(
-                file.get(key).is_some() && committed.contains(&format!("\"{key}\"")),
-                "{key}"
-            );
-        }
     }
 
     #[test]

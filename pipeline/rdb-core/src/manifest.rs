@@ -29,7 +29,7 @@ pub struct SceneEntry {
     /// Annotation file in that folder (overrides `scene.toml`).
     pub annotation: Option<String>,
     /// The protocol the log serves (`paper`, `benchmark`).
-    pub protocol: String,
+    pub protocol: crate::Protocol,
     /// For a benchmark log, the leave-one-out fold (paper scene) whose test
     /// set it belongs to; benchmark logs without one only train.
     #[serde(default)]
@@ -49,7 +49,7 @@ pub struct RecordingEntry {
     /// Position topic.
     pub position_topic: String,
     /// The protocol the log serves (`robot`).
-    pub protocol: String,
+    pub protocol: crate::Protocol,
 }
 
 impl Manifest {

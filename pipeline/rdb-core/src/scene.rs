@@ -34,7 +34,7 @@ pub struct SceneMeta {
     /// SHA-256 of that file.
     pub annotation_sha256: String,
     /// The evaluation protocol this log is meant for (`paper`, `benchmark`, `robot`).
-    pub protocol: String,
+    pub protocol: crate::Protocol,
     /// The video file, when frames came from one.
     pub video_file: Option<String>,
 }

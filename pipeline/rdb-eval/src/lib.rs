@@ -22,60 +22,8 @@ mod windows;
 
 pub use baselines::{constant_velocity, linear_fit, stand_still};
 pub use metrics::{Accumulator, Gaussian, Pick, Score, add_step_errors, score_into};
+pub use rdb_core::Protocol;
 pub use windows::{AgentWindow, Tracks, Window, windows};
-
-/// An evaluation protocol.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Protocol {
-    /// The RDB paper's: normalised pixels, observe 4, predict 8 and 12.
-    Paper,
-    /// Social-GAN's: meters, observe 8, predict 12.
-    Benchmark,
-    /// The robot task's: normalised pixels, observe 12, predict 32.
-    Robot,
-}
-
-impl Protocol {
-    /// Every protocol, in report order.
-    pub const ALL: [Self; 3] = [Self::Paper, Self::Benchmark, Self::Robot];
-
-    /// The name used in `metrics.json` and the review logs.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Paper => "paper",
-            Self::Benchmark => "benchmark",
-            Self::Robot => "robot",
-        }
-    }
-
-    /// Observed steps.
-    pub fn observe(self) -> usize {
-        match self {
-            Self::Paper => 4,
-            Self::Benchmark => 8,
-            Self::Robot => 12,
-        }
-    }
-
-    /// The horizons scored, in predicted steps.
-    pub fn horizons(self) -> &'static [usize] {
-        match self {
-            Self::Paper => &[8, 12],
-            Self::Benchmark => &[12],
-            Self::Robot => &[32],
-        }
-    }
-
-    /// The protocol a scene log's `protocol` metadata names.
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|p| p.name() == name)
-    }
-
-    /// The longest horizon: how far every rollout goes.
-    pub fn max_horizon(self) -> usize {
-        *self.horizons().iter().max().unwrap_or(&12)
-    }
-}
 
 /// One model's prediction of one agent in one window, in protocol coordinates.
 #[derive(Debug, Clone, PartialEq, Default)]

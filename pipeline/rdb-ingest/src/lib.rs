@@ -19,7 +19,8 @@ use std::time::Instant;
 use image::RgbImage;
 use rayon::prelude::*;
 use rdb_core::{
-    AgentState, AgentStates, FramesSource, Manifest, RecordingEntry, SceneEntry, SceneMeta,
+    AgentState, AgentStates, FramesSource, Manifest, Protocol, RecordingEntry, SceneEntry,
+    SceneMeta,
 };
 use rdb_log::{CameraImage, LogFrame, SceneLogWriter};
 
@@ -130,7 +131,7 @@ pub fn ingest_scene_dir(
     dir: &Path,
     name: &str,
     overrides: &SceneOverrides,
-    protocol: &str,
+    protocol: Protocol,
     outputs: &IngestOutputs,
 ) -> Result<IngestSummary> {
     let start = Instant::now();
@@ -204,7 +205,7 @@ pub fn ingest_scene_dir(
         frames_source,
         annotation_file: src.annotation.display().to_string(),
         annotation_sha256: rdb_core::sha256_file(&src.annotation)?,
-        protocol: protocol.to_string(),
+        protocol,
         video_file: src.video.as_ref().map(|v| v.display().to_string()),
     };
     let (reference, png) = match &src.reference {
@@ -238,7 +239,7 @@ pub fn ingest_recording(
     path: &Path,
     name: &str,
     topics: &RecordingTopics,
-    protocol: &str,
+    protocol: Protocol,
     outputs: &IngestOutputs,
 ) -> Result<IngestSummary> {
     let start = Instant::now();
@@ -284,7 +285,7 @@ pub fn ingest_recording(
         frames_source: FramesSource::Recording,
         annotation_file: path.display().to_string(),
         annotation_sha256: rdb_core::sha256_file(path)?,
-        protocol: protocol.to_string(),
+        protocol,
         video_file: None,
     };
     write_outputs(&meta, &reference, &png, &frames, outputs)?;
@@ -323,14 +324,14 @@ impl Job {
                     annotation: s.annotation.clone(),
                     video: None,
                 };
-                ingest_scene_dir(&s.dir, &s.name, &overrides, &s.protocol, outputs)
+                ingest_scene_dir(&s.dir, &s.name, &overrides, s.protocol, outputs)
             }
             Job::Recording(r) => {
                 let topics = RecordingTopics {
                     camera: r.camera_topic.clone(),
                     position: r.position_topic.clone(),
                 };
-                ingest_recording(&r.path, &r.name, &topics, &r.protocol, outputs)
+                ingest_recording(&r.path, &r.name, &topics, r.protocol, outputs)
             }
         }
     }

@@ -670,7 +670,13 @@ fn transfer_section(
     let mut reference = vec!["constant velocity (the target fold's `rdb report`)".to_string()];
     for t in transfers {
         let h = t.horizon();
-        reference.push(pair(get(m, &t.protocol, &t.target_fold, "const_vel", h)));
+        reference.push(pair(get(
+            m,
+            t.protocol.name(),
+            &t.target_fold,
+            "const_vel",
+            h,
+        )));
         reference.push(String::new());
         reference.push(String::new());
     }

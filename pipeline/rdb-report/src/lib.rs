@@ -137,22 +137,20 @@ fn window_seed(seed: u64, scene: &str, model: &str, start: usize) -> u64 {
 /// for (paper or robot), and the benchmark logs of its test set.
 fn fold_scenes(fold: &str, logs: &Path, manifest: &Path) -> Result<Vec<(String, Protocol)>> {
     let log = logs.join(format!("{fold}.mcap"));
-    let named = rdb_log::SceneLog::open(&log)?.meta().protocol.clone();
-    let own = Protocol::from_name(&named)
-        .filter(|p| *p != Protocol::Benchmark)
-        .ok_or_else(|| {
-            Error::Data(format!(
-                "{}: a fold's test log is a paper or robot log, this one is for protocol {named:?}",
-                log.display()
-            ))
-        })?;
+    let own = rdb_log::SceneLog::open(&log)?.meta().protocol;
+    if own == Protocol::Benchmark {
+        return Err(Error::Data(format!(
+            "{}: a fold's test log is a paper or robot log, this one is for protocol {own}",
+            log.display()
+        )));
+    }
     let manifest = rdb_core::Manifest::load(manifest)?;
     let mut scenes = vec![(fold.to_string(), own)];
     scenes.extend(
         manifest
             .scene
             .iter()
-            .filter(|s| s.protocol == "benchmark" && s.test_set.as_deref() == Some(fold))
+            .filter(|s| s.protocol == Protocol::Benchmark && s.test_set.as_deref() == Some(fold))
             .map(|s| (s.name.clone(), Protocol::Benchmark)),
     );
     Ok(scenes)

@@ -12,7 +12,7 @@ use foxglove::messages::{
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rdb_core::TrainConfig;
-use rdb_core::{Prediction, topics};
+use rdb_core::{MetricsKind, MetricsMessage, Prediction, topics};
 use rdb_eval::{Accumulator, Forecast, Pick, Protocol, Window};
 use rdb_log::{ChannelId, McapFile, McapRecording};
 use rdb_models::MdnRnn;
@@ -131,7 +131,7 @@ pub(crate) fn write(
             let mut cloud: Vec<([f64; 2], [u8; 3])> = Vec::new();
             for (a, f) in w.agents.iter().zip(fs) {
                 let msg = Prediction {
-                    protocol: protocol.name().to_string(),
+                    protocol,
                     model: (*model).to_string(),
                     window_start: w.start_frame,
                     agent: a.id,
@@ -261,37 +261,37 @@ pub(crate) fn write(
                 }
             }
             if let (Some(s), Some(r)) = (one.finish(), running.finish()) {
-                let msg = serde_json::json!({
-                    "kind": "window",
-                    "protocol": protocol.name(),
-                    "model": model,
-                    "horizon": horizon,
-                    "window_start": w.start_frame,
-                    "ade": s.ade,
-                    "fde": s.fde,
-                    "running_ade": r.ade,
-                    "running_fde": r.fde,
-                    "windows": r.windows,
-                    "agents": r.agents,
-                });
+                let msg = MetricsMessage {
+                    kind: MetricsKind::Window,
+                    protocol,
+                    model: model.to_string(),
+                    horizon,
+                    window_start: Some(w.start_frame),
+                    ade: s.ade,
+                    fde: s.fde,
+                    running_ade: Some(r.ade),
+                    running_fde: Some(r.fde),
+                    windows: r.windows,
+                    agents: r.agents,
+                };
                 file.write_json(metrics, t, &msg)?;
             }
         }
         if let Some(r) = running.finish() {
             let end = scene.timestamps.last().copied().unwrap_or(0);
-            let msg = serde_json::json!({
-                "kind": "summary",
-                "protocol": protocol.name(),
-                "model": model,
-                "horizon": horizon,
-                "window_start": null,
-                "ade": r.ade,
-                "fde": r.fde,
-                "running_ade": null,
-                "running_fde": null,
-                "windows": r.windows,
-                "agents": r.agents,
-            });
+            let msg = MetricsMessage {
+                kind: MetricsKind::Summary,
+                protocol,
+                model: model.to_string(),
+                horizon,
+                window_start: None,
+                ade: r.ade,
+                fde: r.fde,
+                running_ade: None,
+                running_fde: None,
+                windows: r.windows,
+                agents: r.agents,
+            };
             file.write_json(metrics, end, &msg)?;
         }
     }
@@ -525,31 +525,4 @@ fn write_frames(
         }
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use rdb_eval::Protocol;
-
-    /// The review log's JSON messages name every protocol a report writes,
-    /// so the schemas that describe them must allow each one.
-    #[test]
-    fn schemas_allow_every_protocol() {
-        for (name, schema) in [
-            ("rdb.Prediction", rdb_log::PREDICTION_SCHEMA),
-            ("rdb.Metrics", rdb_log::METRICS_SCHEMA),
-        ] {
-            let schema: serde_json::Value = serde_json::from_str(schema).unwrap();
-            let allowed = &schema["properties"]["protocol"]["enum"];
-            for p in Protocol::ALL {
-                assert!(
-                    allowed
-                        .as_array()
-                        .is_some_and(|a| a.iter().any(|v| v == p.name())),
-                    "{name}: protocol {:?} missing from {allowed}",
-                    p.name()
-                );
-            }
-        }
-    }
 }

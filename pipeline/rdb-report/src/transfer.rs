@@ -74,7 +74,7 @@ pub struct TransferResults {
     /// The target fold, whose test scene is scored.
     pub target_fold: String,
     /// The protocol the target's test log is scored under.
-    pub protocol: String,
+    pub protocol: Protocol,
     /// `row -> horizon -> score`, with `@mean` and `@best<K>` variants.
     pub metrics: ModelScores,
     /// Samples per agent and window.
@@ -91,7 +91,7 @@ impl TransferResults {
 
     /// The horizon the table reports: the target protocol's longest.
     pub fn horizon(&self) -> usize {
-        Protocol::from_name(&self.protocol).map_or(0, Protocol::max_horizon)
+        self.protocol.max_horizon()
     }
 
     fn save(&self, out: &Path) -> Result<()> {
@@ -411,7 +411,7 @@ pub fn transfer(
         source: source.name.clone(),
         source_fold: source.fold.clone(),
         target_fold: target.fold.clone(),
-        protocol: protocol.name().to_string(),
+        protocol,
         metrics,
         samples,
         seconds: started.elapsed().as_secs_f64(),

@@ -36,7 +36,7 @@ pub(crate) struct IngestCommand {
     position_topic: Option<String>,
     /// Evaluation protocol the log serves (paper, benchmark, robot).
     #[arg(long, default_value = "paper")]
-    protocol: String,
+    protocol: rdb_core::Protocol,
     /// Folder of scene logs.
     #[arg(long, default_value = "recordings/mcap")]
     logs: PathBuf,
@@ -58,7 +58,7 @@ impl IngestCommand {
                     video: self.video.clone(),
                 };
                 let s =
-                    rdb_ingest::ingest_scene_dir(dir, name, &overrides, &self.protocol, &outputs)
+                    rdb_ingest::ingest_scene_dir(dir, name, &overrides, self.protocol, &outputs)
                         .with_context(|| format!("ingesting scene folder {}", dir.display()))?;
                 print_summary(&[s]);
                 return Ok(());
@@ -74,7 +74,7 @@ impl IngestCommand {
                     path: path.clone(),
                     camera_topic: topics.camera,
                     position_topic: topics.position,
-                    protocol: self.protocol.clone(),
+                    protocol: self.protocol,
                 })]
             }
             _ => rdb_ingest::jobs(
