@@ -72,6 +72,29 @@ fn train(config: &Path, checkpoints: &Path) {
     ]);
 }
 
+/// The topics a Foxglove layout names: every key or string that starts
+/// with `/`, up to a message path's filter or field.
+fn layout_topics(v: &Value) -> std::collections::BTreeSet<String> {
+    let topic = |s: &str| s.split(['{', '.']).next().unwrap_or(s).to_string();
+    let mut out = std::collections::BTreeSet::new();
+    match v {
+        Value::String(s) if s.starts_with('/') => {
+            out.insert(topic(s));
+        }
+        Value::Array(items) => items.iter().for_each(|x| out.extend(layout_topics(x))),
+        Value::Object(map) => {
+            for (k, x) in map {
+                if k.starts_with('/') {
+                    out.insert(topic(k));
+                }
+                out.extend(layout_topics(x));
+            }
+        }
+        _ => {}
+    }
+    out
+}
+
 fn read_json(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
@@ -342,6 +365,18 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
         assert!(topics.iter().any(|x| x == t), "{t} missing from {topics:?}");
     }
     assert!(rec.attachment("reference.png").unwrap().is_some());
+    // Every topic the shipped Foxglove layout shows is in the review log.
+    let layout =
+        std::fs::read_to_string(super::project().join("docs/viewers/rdb-review.foxglove.json"))
+            .unwrap();
+    let named = layout_topics(&serde_json::from_str(&layout).unwrap());
+    assert!(named.len() >= 8, "{named:?}");
+    for t in &named {
+        assert!(
+            topics.iter().any(|x| x == t),
+            "the layout's {t} is not in {topics:?}"
+        );
+    }
 
     // Figures and documents.
     for f in [

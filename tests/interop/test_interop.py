@@ -120,3 +120,17 @@ def test_clahe_matches_opencv(rdb_bin, scene, clip, tiles, tmp_path):
         theirs = _opencv_clahe(small, clip, tiles)
         mad = np.abs(ours.astype(int) - theirs.astype(int)).mean()
         assert mad < 1.0, f"{scene} {size} clip {clip} tiles {tiles}: {mad}"
+
+
+def test_foxglove_layout_is_the_one_its_script_writes():
+    """The committed layout is foxglove-sdk's rendering of the script, so it
+    is a layout Foxglove's own classes produce (the e2e report test checks
+    that every topic it names is in a review log)."""
+    import importlib.util
+
+    script = ROOT / "docs" / "viewers" / "make_foxglove_layout.py"
+    spec = importlib.util.spec_from_file_location("make_foxglove_layout", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    committed = (ROOT / "docs" / "viewers" / "rdb-review.foxglove.json").read_text()
+    assert committed == module.text(), f"run .venv/bin/python {script.relative_to(ROOT)}"
