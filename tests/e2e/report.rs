@@ -309,6 +309,42 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
     );
     assert!(m["paper"]["zara01"]["const_vel"]["12"]["nll"].is_null());
 
+    // Every metric recomputed from scores.arrow with Python polars.
+    let script = super::project().join("tests/interop/metrics_from_scores.py");
+    let recomputed = Command::new("python3")
+        .arg(&script)
+        .arg(&run)
+        .output()
+        .expect("python3 with polars is needed: tests/setup installs it into .venv");
+    assert!(
+        recomputed.status.success(),
+        "metrics.json does not recompute from scores.arrow: {}{}",
+        String::from_utf8_lossy(&recomputed.stdout),
+        String::from_utf8_lossy(&recomputed.stderr)
+    );
+    let said = String::from_utf8_lossy(&recomputed.stdout);
+    let entries: usize = said.split_whitespace().next().unwrap().parse().unwrap();
+    assert!(entries > 40, "{said}");
+    // ... and a metrics.json that is not the table's fails the check.
+    let tampered = tmp.path().join("tampered");
+    std::fs::create_dir_all(&tampered).unwrap();
+    std::fs::copy(run.join("scores.arrow"), tampered.join("scores.arrow")).unwrap();
+    let mut changed = m.clone();
+    changed["paper"]["zara01"]["rdb@mean"]["12"]["ade"] = serde_json::json!(0.5);
+    std::fs::write(tampered.join("metrics.json"), changed.to_string()).unwrap();
+    let refused = Command::new("python3")
+        .arg(&script)
+        .arg(&tampered)
+        .output()
+        .unwrap();
+    assert!(
+        !refused.status.success()
+            && String::from_utf8_lossy(&refused.stderr).contains("/paper/zara01/rdb@mean/12/ade"),
+        "{}",
+        String::from_utf8_lossy(&refused.stderr)
+    );
+    eprintln!("scores.arrow: {said}");
+
     // Every metric recomputed from the review logs alone.
     let paper_log = run.join("review/zara01.mcap");
     for (model, variant, which) in [

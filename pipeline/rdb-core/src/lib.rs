@@ -21,6 +21,7 @@ mod protocol;
 mod scene;
 mod scene_tables;
 pub mod schemas;
+pub mod scores;
 pub mod tables;
 pub mod topics;
 

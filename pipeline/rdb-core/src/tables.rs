@@ -47,7 +47,7 @@ pub struct AgentRow {
     pub state: AgentState,
 }
 
-fn metadata(kind: &str, scene: &str) -> HashMap<String, String> {
+pub(crate) fn metadata(kind: &str, scene: &str) -> HashMap<String, String> {
     HashMap::from([
         ("rdb:schema_version".to_string(), SCHEMA_VERSION.to_string()),
         ("rdb:table".to_string(), kind.to_string()),
@@ -100,7 +100,7 @@ fn arrow_err(path: &Path) -> impl Fn(arrow::error::ArrowError) -> Error + '_ {
     }
 }
 
-fn write_batch(path: &Path, schema: Schema, columns: Vec<ArrayRef>) -> Result<()> {
+pub(crate) fn write_batch(path: &Path, schema: Schema, columns: Vec<ArrayRef>) -> Result<()> {
     let schema = Arc::new(schema);
     let batch = RecordBatch::try_new(schema.clone(), columns).map_err(arrow_err(path))?;
     write_atomic(path, |w| {
@@ -174,7 +174,7 @@ pub fn write_agents(path: &Path, scene: &str, rows: &[AgentRow]) -> Result<()> {
     write_batch(path, agents_schema(scene), columns)
 }
 
-fn read_batches(path: &Path, expected: &Schema) -> Result<Vec<RecordBatch>> {
+pub(crate) fn read_batches(path: &Path, expected: &Schema) -> Result<Vec<RecordBatch>> {
     let file = File::open(path).map_err(|e| Error::Io {
         op: "read",
         path: path.to_path_buf(),
@@ -197,7 +197,11 @@ fn read_batches(path: &Path, expected: &Schema) -> Result<Vec<RecordBatch>> {
         .map_err(arrow_err(path))
 }
 
-fn column<'a, T: 'static>(path: &Path, batch: &'a RecordBatch, name: &str) -> Result<&'a T> {
+pub(crate) fn column<'a, T: 'static>(
+    path: &Path,
+    batch: &'a RecordBatch,
+    name: &str,
+) -> Result<&'a T> {
     batch
         .column_by_name(name)
         .and_then(|c| c.as_any().downcast_ref::<T>())

@@ -21,7 +21,10 @@ mod metrics;
 mod windows;
 
 pub use baselines::{constant_velocity, linear_fit, stand_still};
-pub use metrics::{Accumulator, Gaussian, Pick, Score, add_step_errors, score_into};
+pub use metrics::{
+    Accumulator, AgentScore, Gaussian, Pick, Score, WindowScore, add_step_errors, score_into,
+    window_scores,
+};
 pub use rdb_core::Protocol;
 pub use windows::{AgentWindow, Tracks, Window, windows};
 

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Forecast, Protocol, Window};
+use crate::{AgentWindow, Forecast, Protocol, Window};
 
 /// A bivariate Gaussian's spread; its centre is the prediction it belongs to.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,6 +121,186 @@ fn round4(p: [f64; 2]) -> [f64; 2] {
     p.map(|v| (v * 1e4).round() / 1e4)
 }
 
+/// One agent's score in one window at one horizon: a row of `scores.arrow`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentScore {
+    /// The agent's id.
+    pub agent: i64,
+    /// The displacement error at each of the `horizon` steps, `None` where
+    /// the step is not scored (for `Best`, of the sample of lowest ADE).
+    pub step_errors: Vec<Option<f64>>,
+    /// The agent's ADE: the mean of its scored steps' errors.
+    pub ade: f64,
+    /// The agent's FDE under the protocol's rule: the error at the last
+    /// step (the paper's, `None` when that step is not scored), or at its
+    /// last scored step (benchmark, robot); for `Best`, of the sample of
+    /// lowest FDE.
+    pub fde: Option<f64>,
+    /// Negative log-likelihood of the true positions, summed over `points`.
+    pub nll_sum: f64,
+    /// True positions the likelihood and coverage are taken at (0 where the
+    /// model predicts no distribution).
+    pub points: usize,
+    /// Of those, inside the 1-sigma ellipse.
+    pub inside_1sigma: usize,
+    /// Of those, inside the 2-sigma ellipse.
+    pub inside_2sigma: usize,
+}
+
+/// The scored agents of one window at one horizon (none scored still
+/// counts the window).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindowScore {
+    /// Frame number of the window's first observed frame.
+    pub start_frame: i64,
+    /// Every scored agent, in id order.
+    pub agents: Vec<AgentScore>,
+}
+
+/// Scores `forecasts` (one per agent of each window, in order) at
+/// `horizon`, per window and agent; windows not scored at `horizon` are
+/// left out. `spread_floor` keeps the Gaussian fitted to the samples from
+/// collapsing (protocol units).
+pub fn window_scores(
+    protocol: Protocol,
+    windows: &[Window],
+    forecasts: &[Vec<Forecast>],
+    horizon: usize,
+    pick: Pick,
+    spread_floor: f64,
+) -> Vec<WindowScore> {
+    windows
+        .iter()
+        .zip(forecasts)
+        .filter(|(w, _)| w.horizons.contains(&horizon))
+        .map(|(w, fs)| WindowScore {
+            start_frame: w.start_frame,
+            agents: w
+                .agents
+                .iter()
+                .zip(fs)
+                .filter(|(a, _)| a.scored(horizon))
+                .map(|(a, f)| agent_score(protocol, a, f, horizon, pick, spread_floor))
+                .collect(),
+        })
+        .collect()
+}
+
+fn agent_score(
+    protocol: Protocol,
+    a: &AgentWindow,
+    f: &Forecast,
+    horizon: usize,
+    pick: Pick,
+    spread_floor: f64,
+) -> AgentScore {
+    let truth = &a.truth[..horizon];
+    let err = |path: &[[f64; 2]]| -> Vec<Option<f64>> {
+        truth
+            .iter()
+            .zip(path)
+            .map(|(t, p)| {
+                t.map(|t| match protocol {
+                    Protocol::Paper => dist(round4(*p), round4(t)),
+                    Protocol::Benchmark | Protocol::Robot => dist(*p, t),
+                })
+            })
+            .collect()
+    };
+    let mean_of = |e: &[Option<f64>]| {
+        let v: Vec<f64> = e.iter().flatten().copied().collect();
+        v.iter().sum::<f64>() / v.len().max(1) as f64
+    };
+    let final_of = |e: &[Option<f64>]| e.iter().rev().flatten().next().copied().unwrap_or(0.0);
+    let (ade_errors, fde_errors) = match pick {
+        Pick::First => {
+            let e = err(&f.samples[0]);
+            (e.clone(), e)
+        }
+        Pick::Mean => {
+            let e = err(&f.mean);
+            (e.clone(), e)
+        }
+        Pick::Best => {
+            let all: Vec<Vec<Option<f64>>> = f.samples.iter().map(|s| err(s)).collect();
+            let by = |key: &dyn Fn(&[Option<f64>]) -> f64| {
+                all.iter()
+                    .min_by(|x, y| key(x).total_cmp(&key(y)))
+                    .cloned()
+                    .unwrap_or_default()
+            };
+            (by(&mean_of), by(&final_of))
+        }
+    };
+    let fde = match protocol {
+        // The paper's FDE only counts agents scored at the final step.
+        Protocol::Paper => fde_errors.last().copied().flatten(),
+        Protocol::Benchmark | Protocol::Robot => Some(final_of(&fde_errors)),
+    };
+    let mut score = AgentScore {
+        agent: a.id,
+        ade: mean_of(&ade_errors),
+        step_errors: ade_errors,
+        fde,
+        nll_sum: 0.0,
+        points: 0,
+        inside_1sigma: 0,
+        inside_2sigma: 0,
+    };
+    add_likelihood(&mut score, f, truth, pick, spread_floor);
+    score
+}
+
+impl Accumulator {
+    /// Adds one window's scores at `horizon` under `protocol`'s rule: the
+    /// paper's ADE is a window's mean over steps of the mean over the
+    /// agents scored at that step (a step with none scores 0), its FDE the
+    /// mean over the agents scored at the last step, and every window
+    /// counts; the benchmark's and robot's are means over agents.
+    pub fn add(&mut self, protocol: Protocol, w: &WindowScore, horizon: usize) {
+        self.windows += 1;
+        self.agents += w.agents.len();
+        for a in &w.agents {
+            self.nll += a.nll_sum;
+            self.inside_1 += a.inside_1sigma;
+            self.inside_2 += a.inside_2sigma;
+            self.points += a.points;
+        }
+        match protocol {
+            Protocol::Paper => {
+                self.count += 1;
+                let mut step_sum = vec![0.0; horizon];
+                let mut step_n = vec![0usize; horizon];
+                for a in &w.agents {
+                    for (k, e) in a.step_errors.iter().enumerate() {
+                        if let Some(e) = e {
+                            step_sum[k] += e;
+                            step_n[k] += 1;
+                        }
+                    }
+                }
+                let per_step: f64 = step_sum
+                    .iter()
+                    .zip(&step_n)
+                    .map(|(s, &n)| if n == 0 { 0.0 } else { s / n as f64 })
+                    .sum();
+                self.ade += per_step / horizon as f64;
+                let finals: Vec<f64> = w.agents.iter().filter_map(|a| a.fde).collect();
+                if !finals.is_empty() {
+                    self.fde += finals.iter().sum::<f64>() / finals.len() as f64;
+                }
+            }
+            Protocol::Benchmark | Protocol::Robot => {
+                for a in &w.agents {
+                    self.count += 1;
+                    self.ade += a.ade;
+                    self.fde += a.fde.unwrap_or(0.0);
+                }
+            }
+        }
+    }
+}
+
 /// Scores `forecasts` (one per agent of each window, in order) at
 /// `horizon`, adding to `acc`. `spread_floor` keeps the Gaussian fitted to
 /// the samples from collapsing (protocol units).
@@ -133,99 +313,13 @@ pub fn score_into(
     pick: Pick,
     spread_floor: f64,
 ) {
-    for (w, fs) in windows.iter().zip(forecasts) {
-        if !w.horizons.contains(&horizon) {
-            continue;
-        }
-        acc.windows += 1;
-        if protocol == Protocol::Paper {
-            acc.count += 1;
-        }
-        let mut step_sum = vec![0.0; horizon];
-        let mut step_n = vec![0usize; horizon];
-        let (mut final_sum, mut final_n) = (0.0, 0usize);
-        for (a, f) in w.agents.iter().zip(fs) {
-            if !a.scored(horizon) {
-                continue;
-            }
-            acc.agents += 1;
-            let truth = &a.truth[..horizon];
-            let err = |path: &[[f64; 2]]| -> Vec<Option<f64>> {
-                truth
-                    .iter()
-                    .zip(path)
-                    .map(|(t, p)| {
-                        t.map(|t| match protocol {
-                            Protocol::Paper => dist(round4(*p), round4(t)),
-                            Protocol::Benchmark | Protocol::Robot => dist(*p, t),
-                        })
-                    })
-                    .collect()
-            };
-            let mean_of = |e: &[Option<f64>]| {
-                let v: Vec<f64> = e.iter().flatten().copied().collect();
-                v.iter().sum::<f64>() / v.len().max(1) as f64
-            };
-            let final_of =
-                |e: &[Option<f64>]| e.iter().rev().flatten().next().copied().unwrap_or(0.0);
-            let (ade_errors, fde_errors) = match pick {
-                Pick::First => {
-                    let e = err(&f.samples[0]);
-                    (e.clone(), e)
-                }
-                Pick::Mean => {
-                    let e = err(&f.mean);
-                    (e.clone(), e)
-                }
-                Pick::Best => {
-                    let all: Vec<Vec<Option<f64>>> = f.samples.iter().map(|s| err(s)).collect();
-                    let by = |key: &dyn Fn(&[Option<f64>]) -> f64| {
-                        all.iter()
-                            .min_by(|x, y| key(x).total_cmp(&key(y)))
-                            .cloned()
-                            .unwrap_or_default()
-                    };
-                    (by(&mean_of), by(&final_of))
-                }
-            };
-            match protocol {
-                Protocol::Paper => {
-                    for (k, e) in ade_errors.iter().enumerate() {
-                        if let Some(e) = e {
-                            step_sum[k] += e;
-                            step_n[k] += 1;
-                        }
-                    }
-                    // FDE only counts agents scored at the final step.
-                    if let Some(Some(e)) = fde_errors.last() {
-                        final_sum += e;
-                        final_n += 1;
-                    }
-                }
-                Protocol::Benchmark | Protocol::Robot => {
-                    acc.count += 1;
-                    acc.ade += mean_of(&ade_errors);
-                    acc.fde += final_of(&fde_errors);
-                }
-            }
-            add_likelihood(acc, f, truth, pick, spread_floor);
-        }
-        if protocol == Protocol::Paper {
-            let per_step: Vec<f64> = step_sum
-                .iter()
-                .zip(&step_n)
-                .map(|(s, &n)| if n == 0 { 0.0 } else { s / n as f64 })
-                .collect();
-            acc.ade += per_step.iter().sum::<f64>() / horizon as f64;
-            if final_n > 0 {
-                acc.fde += final_sum / final_n as f64;
-            }
-        }
+    for w in window_scores(protocol, windows, forecasts, horizon, pick, spread_floor) {
+        acc.add(protocol, &w, horizon);
     }
 }
 
 fn add_likelihood(
-    acc: &mut Accumulator,
+    acc: &mut AgentScore,
     f: &Forecast,
     truth: &[Option<[f64; 2]>],
     pick: Pick,
@@ -248,9 +342,9 @@ fn add_likelihood(
         };
         let d = [t[0] - centre[0], t[1] - centre[1]];
         let m2 = g.mahalanobis2(d);
-        acc.nll += g.nll(d);
-        acc.inside_1 += usize::from(m2 <= 1.0);
-        acc.inside_2 += usize::from(m2 <= 4.0);
+        acc.nll_sum += g.nll(d);
+        acc.inside_1sigma += usize::from(m2 <= 1.0);
+        acc.inside_2sigma += usize::from(m2 <= 4.0);
         acc.points += 1;
     }
 }

@@ -159,6 +159,7 @@ pub fn write_documents(out: &Path) -> Result<()> {
         &out.join("metrics.json"),
         &serde_json::to_string_pretty(&m).unwrap_or_default(),
     )?;
+    crate::results::write_run_scores(out, &folds)?;
     let mut doc = vec![Block::Heading(
         1,
         "RDB: trajectory prediction report".to_string(),

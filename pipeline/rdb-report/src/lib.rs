@@ -20,8 +20,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use rayon::prelude::*;
+use rdb_core::scores::ScoreRow;
 use rdb_core::{BInputs, Contract, TrainConfig};
-use rdb_eval::{Accumulator, AgentWindow, Forecast, Pick, Protocol, Window};
+use rdb_eval::{
+    Accumulator, AgentScore, AgentWindow, Forecast, Pick, Protocol, Window, WindowScore,
+};
 use rdb_models::{FoldContract, TrainedFold};
 
 pub use document::write_documents;
@@ -291,6 +294,51 @@ fn norm_window(scene: &EvalScene, w: &Window) -> Window {
     nw
 }
 
+/// What one model variant's rows of `scores.arrow` share.
+struct RowKey<'a> {
+    protocol: Protocol,
+    fold: &'a str,
+    scene: &'a str,
+    model: &'a str,
+    horizon: usize,
+}
+
+impl RowKey<'_> {
+    /// One row per scored agent of each window, and one without an agent
+    /// for a window where none is scored (the paper protocol counts it).
+    fn rows(&self, scored: &[WindowScore]) -> Vec<ScoreRow> {
+        let row = |start: i64, a: Option<&AgentScore>| ScoreRow {
+            protocol: self.protocol,
+            fold: self.fold.to_string(),
+            scene: self.scene.to_string(),
+            model: self.model.to_string(),
+            horizon: self.horizon as u64,
+            window_start: start,
+            agent: a.map(|a| a.agent),
+            ade: a.map(|a| a.ade),
+            fde: a.and_then(|a| a.fde),
+            step_errors: a.map(|a| a.step_errors.clone()).unwrap_or_default(),
+            nll_sum: a.map_or(0.0, |a| a.nll_sum),
+            points: a.map_or(0, |a| a.points as u64),
+            inside_1sigma: a.map_or(0, |a| a.inside_1sigma as u64),
+            inside_2sigma: a.map_or(0, |a| a.inside_2sigma as u64),
+        };
+        scored
+            .iter()
+            .flat_map(|w| {
+                if w.agents.is_empty() {
+                    vec![row(w.start_frame, None)]
+                } else {
+                    w.agents
+                        .iter()
+                        .map(|a| row(w.start_frame, Some(a)))
+                        .collect()
+                }
+            })
+            .collect()
+    }
+}
+
 /// The variants of a model in `metrics.json`: the plain name scores one
 /// rollout; `@mean` the single prediction, `@best20` the best of the samples.
 fn variants_of(name: &str, stochastic: bool, samples: usize) -> Vec<(String, Pick)> {
@@ -344,6 +392,7 @@ pub fn report_fold(
     list.extend([Model::ConstVel, Model::Linear, Model::Still]);
 
     let mut results = FoldResults::new(fold, config);
+    let mut score_rows: Vec<ScoreRow> = Vec::new();
     let mut predict_seconds = 0.0;
     let mut agent_windows = 0usize;
     let mut scenes = Vec::new();
@@ -386,8 +435,7 @@ pub fn report_fold(
                     variants_of(model.name(), model.stochastic(), config.eval.samples)
                 {
                     for &h in protocol.horizons() {
-                        rdb_eval::score_into(
-                            acc.entry((variant.clone(), h)).or_default(),
+                        let scored = rdb_eval::window_scores(
                             protocol,
                             &windows,
                             &f,
@@ -395,6 +443,18 @@ pub fn report_fold(
                             pick,
                             spread_floor(protocol),
                         );
+                        let a = acc.entry((variant.clone(), h)).or_default();
+                        for w in &scored {
+                            a.add(protocol, w, h);
+                        }
+                        let key = RowKey {
+                            protocol,
+                            fold,
+                            scene: &scene.name,
+                            model: &variant,
+                            horizon: h,
+                        };
+                        score_rows.extend(key.rows(&scored));
                     }
                     let e = steps.entry(variant.clone()).or_insert_with(|| {
                         (
@@ -456,6 +516,7 @@ pub fn report_fold(
     results.predict_agent_windows_per_second = agent_windows as f64 / predict_seconds.max(1e-9);
     results.phases = phases;
     results.seconds = started.elapsed().as_secs_f64();
+    rdb_core::scores::write_scores(&results::scores_path(&paths.out, fold), &score_rows)?;
     results.save(&paths.out)?;
     write_documents(&paths.out)?;
     Ok(results)

@@ -95,6 +95,27 @@ impl FoldResults {
     }
 }
 
+/// `folds/<fold>.scores.arrow`: the fold's rows of `scores.arrow`.
+pub(crate) fn scores_path(out: &Path, fold: &str) -> std::path::PathBuf {
+    out.join("folds").join(format!("{fold}.scores.arrow"))
+}
+
+/// `scores.arrow`: the rows of every fold present, in fold order (a fold
+/// reported before the table existed has none).
+pub(crate) fn write_run_scores(out: &Path, folds: &[FoldResults]) -> Result<()> {
+    let mut rows = Vec::new();
+    for f in folds {
+        let path = scores_path(out, &f.fold);
+        if path.exists() {
+            rows.extend(rdb_core::scores::read_scores(&path)?);
+        }
+    }
+    Ok(rdb_core::scores::write_scores(
+        &out.join("scores.arrow"),
+        &rows,
+    )?)
+}
+
 /// Every `*.json` of `dir` (none if it does not exist), in file-name order.
 pub(crate) fn load_json_dir<T: serde::de::DeserializeOwned>(dir: &Path) -> Result<Vec<T>> {
     let Ok(entries) = std::fs::read_dir(dir) else {
