@@ -308,6 +308,21 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
             .is_some()
     );
     assert!(m["paper"]["zara01"]["const_vel"]["12"]["nll"].is_null());
+    // cv_sampled, its noise fitted on the four training scenes: its single
+    // prediction is constant velocity's.
+    for h in ["8", "12"] {
+        let cv = &m["paper"]["zara01"]["const_vel"][h];
+        assert_eq!(
+            m["paper"]["zara01"]["cv_sampled@mean"][h]["ade"], cv["ade"],
+            "{h}"
+        );
+        assert!(
+            m["paper"]["zara01"]["cv_sampled@best4"][h]["ade"]
+                .as_f64()
+                .unwrap()
+                .is_finite()
+        );
+    }
 
     // Every metric recomputed from scores.arrow with Python polars.
     let script = super::project().join("tests/interop/metrics_from_scores.py");
@@ -434,6 +449,8 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
         "Benchmark protocol",
         "Calibration",
         "temperature",
+        "Best-of-K rule: every `@best4` number is the per-agent minimum",
+        "fitted on the fold's training split",
     ] {
         assert!(md.contains(section), "report.md lacks {section}");
     }

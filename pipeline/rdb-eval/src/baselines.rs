@@ -1,21 +1,120 @@
 //! Baselines scored by the same code as the models.
 
-use crate::{AgentWindow, Forecast};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::{AgentWindow, Forecast, Window};
+
+/// The last observed step's displacement, zero for an agent seen in one
+/// observed frame only.
+fn last_velocity(agent: &AgentWindow) -> [f64; 2] {
+    let n = agent.observed.len();
+    match (agent.observed.get(n.wrapping_sub(2)), agent.observed.last()) {
+        (Some(Some(a)), Some(Some(b))) => [b[0] - a[0], b[1] - a[1]],
+        _ => [0.0; 2],
+    }
+}
+
+/// `steps` positions from `start`, one `v` apart.
+fn straight(start: [f64; 2], v: [f64; 2], steps: usize) -> Vec<[f64; 2]> {
+    (1..=steps)
+        .map(|k| [start[0] + v[0] * k as f64, start[1] + v[1] * k as f64])
+        .collect()
+}
 
 /// Constant velocity: the last observed step's displacement, repeated. An
 /// agent seen in one observed frame only stands still.
 pub fn constant_velocity(agent: &AgentWindow, steps: usize) -> Forecast {
-    let n = agent.observed.len();
-    let last = agent.last_observed();
-    let v = match (agent.observed.get(n.wrapping_sub(2)), agent.observed.last()) {
-        (Some(Some(a)), Some(Some(b))) => [b[0] - a[0], b[1] - a[1]],
-        _ => [0.0; 2],
-    };
-    Forecast::point(
-        (1..=steps)
-            .map(|k| [last[0] + v[0] * k as f64, last[1] + v[1] * k as f64])
-            .collect(),
-    )
+    Forecast::point(straight(agent.last_observed(), last_velocity(agent), steps))
+}
+
+/// How constant velocity misses on a training split: the spread of the turn
+/// from an agent's last observed heading to the heading of its true mean
+/// future step, and of the log ratio of their speeds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CvNoise {
+    /// Root mean square of the heading change, radians.
+    pub heading_sigma: f64,
+    /// Root mean square of the log speed ratio.
+    pub log_speed_sigma: f64,
+    /// Agent-windows it was fitted on.
+    pub agents: usize,
+}
+
+impl CvNoise {
+    /// Fits the noise on `windows` of the training scenes at `horizon`:
+    /// every agent whose truth reaches the horizon and whose last observed
+    /// step and mean future step are both longer than `min_step` (protocol
+    /// units; below it a heading is noise). `None` when no agent moves.
+    pub fn fit(windows: &[Window], horizon: usize, min_step: f64) -> Option<Self> {
+        let (mut turn2, mut speed2, mut n) = (0.0, 0.0, 0usize);
+        for w in windows.iter().filter(|w| w.horizons.contains(&horizon)) {
+            for a in &w.agents {
+                let Some(Some(end)) = a.truth.get(horizon - 1) else {
+                    continue;
+                };
+                let last = a.last_observed();
+                let v = last_velocity(a);
+                let future = [
+                    (end[0] - last[0]) / horizon as f64,
+                    (end[1] - last[1]) / horizon as f64,
+                ];
+                let (s0, s1) = (v[0].hypot(v[1]), future[0].hypot(future[1]));
+                if s0 <= min_step || s1 <= min_step {
+                    continue;
+                }
+                let turn = future[1].atan2(future[0]) - v[1].atan2(v[0]);
+                let turn = turn.sin().atan2(turn.cos());
+                turn2 += turn * turn;
+                speed2 += (s1 / s0).ln().powi(2);
+                n += 1;
+            }
+        }
+        (n > 0).then(|| Self {
+            heading_sigma: (turn2 / n as f64).sqrt(),
+            log_speed_sigma: (speed2 / n as f64).sqrt(),
+            agents: n,
+        })
+    }
+}
+
+/// A standard normal draw (Box-Muller).
+fn normal(rng: &mut impl Rng) -> f64 {
+    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// Constant velocity with `samples` rollouts, each a straight line whose
+/// heading is turned by a normal draw of `noise.heading_sigma` and whose
+/// speed is scaled by a log-normal draw of `noise.log_speed_sigma`: the
+/// honest anchor for a best-of-K score. Its single prediction (`mean`) is
+/// plain constant velocity.
+pub fn cv_sampled(
+    agent: &AgentWindow,
+    steps: usize,
+    noise: &CvNoise,
+    samples: usize,
+    rng: &mut impl Rng,
+) -> Forecast {
+    let (last, v) = (agent.last_observed(), last_velocity(agent));
+    let rollouts = (0..samples.max(1))
+        .map(|_| {
+            let turn = noise.heading_sigma * normal(rng);
+            let scale = (noise.log_speed_sigma * normal(rng)).exp();
+            let (sin, cos) = turn.sin_cos();
+            let turned = [
+                scale * (v[0] * cos - v[1] * sin),
+                scale * (v[0] * sin + v[1] * cos),
+            ];
+            straight(last, turned, steps)
+        })
+        .collect();
+    Forecast {
+        samples: rollouts,
+        mean: straight(last, v, steps),
+        gaussians: Vec::new(),
+    }
 }
 
 /// Standing still at the last observed position: the floor a predictor of a

@@ -20,7 +20,7 @@ mod baselines;
 mod metrics;
 mod windows;
 
-pub use baselines::{constant_velocity, linear_fit, stand_still};
+pub use baselines::{CvNoise, constant_velocity, cv_sampled, linear_fit, stand_still};
 pub use metrics::{
     Accumulator, AgentScore, Gaussian, Pick, Score, WindowScore, add_step_errors, score_into,
     window_scores,

@@ -113,3 +113,84 @@ fn paper_protocol_constant_velocity_as_the_authors_score_it() {
         );
     }
 }
+
+/// Every benchmark file, the training split of a test set being all but its own.
+const BENCHMARK_FILES: [(&str, &str); 8] = [
+    ("eth", "eth/world.txt"),
+    ("hotel", "hotel/world.txt"),
+    ("univ", "extra/students001/world.txt"),
+    ("univ", "univ/world.txt"),
+    ("zara01", "zara01/world.txt"),
+    ("zara02", "zara02/world.txt"),
+    ("", "extra/zara03/world.txt"),
+    ("", "extra/uni_examples/world.txt"),
+];
+
+/// `cv_sampled`'s best of 20 and constant velocity's single ADE / FDE on
+/// one test set, its noise fitted on the other files.
+fn cv_sampled_scores(test_set: &str, seed: u64) -> ((f64, f64), (f64, f64), rdb_eval::CvNoise) {
+    use rand::SeedableRng;
+    let load = |keep: &dyn Fn(&str) -> bool| -> Vec<Vec<rdb_eval::Window>> {
+        BENCHMARK_FILES
+            .iter()
+            .filter(|(set, _)| keep(set))
+            .map(|(_, f)| windows(Protocol::Benchmark, &tracks(f, Format::World)))
+            .collect()
+    };
+    let train: Vec<rdb_eval::Window> = load(&|s| s != test_set).concat();
+    let noise = rdb_eval::CvNoise::fit(&train, 12, 0.05).unwrap();
+    let (mut best, mut cv) = (Accumulator::default(), Accumulator::default());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    for w in load(&|s| s == test_set) {
+        let f: Vec<Vec<Forecast>> = w
+            .iter()
+            .map(|w| {
+                w.agents
+                    .iter()
+                    .map(|a| rdb_eval::cv_sampled(a, w.steps, &noise, 20, &mut rng))
+                    .collect()
+            })
+            .collect();
+        score_into(&mut best, Protocol::Benchmark, &w, &f, 12, Pick::Best, 0.01);
+        score_into(&mut cv, Protocol::Benchmark, &w, &f, 12, Pick::Mean, 0.01);
+    }
+    let (b, c) = (best.finish().unwrap(), cv.finish().unwrap());
+    ((b.ade, b.fde), (c.ade, c.fde), noise)
+}
+
+#[test]
+fn cv_sampled_best_of_20_beats_constant_velocity_on_every_test_set_and_repeats() {
+    let (mut best_sum, mut cv_sum) = ((0.0, 0.0), (0.0, 0.0));
+    for (set, ..) in BENCHMARK {
+        let (best, cv, noise) = cv_sampled_scores(set, 7);
+        eprintln!(
+            "{set}: noise fitted on {} agent-windows, heading {:.1} deg, log speed {:.3}; \
+             cv_sampled@best20 {:.3} / {:.3}, const_vel {:.3} / {:.3}",
+            noise.agents,
+            noise.heading_sigma.to_degrees(),
+            noise.log_speed_sigma,
+            best.0,
+            best.1,
+            cv.0,
+            cv.1
+        );
+        assert!(
+            best.0 < cv.0 && best.1 < cv.1,
+            "{set}: {best:?} against {cv:?}"
+        );
+        best_sum = (best_sum.0 + best.0 / 5.0, best_sum.1 + best.1 / 5.0);
+        cv_sum = (cv_sum.0 + cv.0 / 5.0, cv_sum.1 + cv.1 / 5.0);
+    }
+    eprintln!(
+        "average: cv_sampled@best20 {:.3} / {:.3}, const_vel {:.3} / {:.3}",
+        best_sum.0, best_sum.1, cv_sum.0, cv_sum.1
+    );
+    assert_eq!(
+        cv_sampled_scores("zara01", 7),
+        cv_sampled_scores("zara01", 7)
+    );
+    assert_ne!(
+        cv_sampled_scores("zara01", 7).0,
+        cv_sampled_scores("zara01", 8).0
+    );
+}

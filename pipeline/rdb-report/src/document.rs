@@ -305,6 +305,7 @@ fn fold_sections(
         "b_lstm",
         "b_lstm@mean",
         "const_vel",
+        &format!("cv_sampled{best}"),
         "linear",
     ]
     .map(String::from);
@@ -379,6 +380,7 @@ fn fold_sections(
     doc.push(Block::Para(format!(
         "The Social-GAN window rule on `world.txt` (UNIV = students001 + students003), ADE / FDE in meters as means over pedestrians. `{best}` takes the minimum over the samples per agent (not Social-GAN's per-scene minimum). RDB runs on the benchmark logs' frames with the fold's R, D and B; its normalised-pixel predictions are carried to meters through each scene's homography (Gaussians through its Jacobian)."
     )));
+    doc.push(Block::Para(cv_sampled_note(folds, &best, samples)));
     let bench_models = [
         "rdb",
         "rdb@mean",
@@ -386,6 +388,7 @@ fn fold_sections(
         "b_lstm@mean",
         &format!("b_lstm{best}"),
         "const_vel",
+        &format!("cv_sampled{best}"),
         "linear",
     ]
     .map(String::from);
@@ -779,6 +782,33 @@ fn transfer_bars(path: &Path, transfers: &[TransferResults], m: &Metrics) -> Res
         }
         Ok(())
     })
+}
+
+/// What `cv_sampled` is and the noise each fold fitted, beside the
+/// best-of-K rule every `@best` number follows.
+fn cv_sampled_note(folds: &[FoldResults], best: &str, samples: usize) -> String {
+    let fitted: Vec<String> = folds
+        .iter()
+        .flat_map(|f| {
+            f.cv_noise.iter().map(move |(protocol, n)| {
+                format!(
+                    "{} {protocol}: {:.1} deg, {:.3} over {} agent-windows",
+                    f.fold,
+                    n.heading_sigma.to_degrees(),
+                    n.log_speed_sigma,
+                    n.agents
+                )
+            })
+        })
+        .collect();
+    format!(
+        "Best-of-K rule: every `{best}` number is the per-agent minimum over the {samples} samples (ADE's and FDE's minimum each), averaged as the protocol averages. `cv_sampled` is the honest anchor for it: constant velocity with {samples} rollouts whose heading is turned by a normal draw and whose speed is scaled by a log-normal one, both spreads fitted on the fold's training split (never its test scenes; fold, protocol: heading sigma, log-speed sigma over the moving agent-windows fitted on): {}. Its `@mean` is plain constant velocity.",
+        if fitted.is_empty() {
+            "none fitted".to_string()
+        } else {
+            fitted.join("; ")
+        }
+    )
 }
 
 fn verdict(met: bool, by: f64) -> String {

@@ -19,11 +19,13 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use rdb_core::scores::ScoreRow;
 use rdb_core::{BInputs, Contract, TrainConfig};
 use rdb_eval::{
-    Accumulator, AgentScore, AgentWindow, Forecast, Pick, Protocol, Window, WindowScore,
+    Accumulator, AgentScore, AgentWindow, CvNoise, Forecast, Pick, Protocol, Window, WindowScore,
 };
 use rdb_models::{FoldContract, TrainedFold};
 
@@ -108,6 +110,9 @@ enum Model {
     Linear,
     /// The last observed position, held.
     Still,
+    /// Constant velocity with sampled heading and speed, its noise fitted
+    /// on the training split: the anchor for best-of-K.
+    CvSampled(CvNoise),
 }
 
 impl Model {
@@ -122,11 +127,13 @@ impl Model {
             Self::ConstVel => "const_vel",
             Self::Linear => "linear",
             Self::Still => "still",
+            Self::CvSampled(_) => "cv_sampled",
         }
     }
 
+    /// Whether it draws samples, and so has `@mean` and `@best<K>` variants.
     fn stochastic(self) -> bool {
-        matches!(self, Self::Learned(_))
+        matches!(self, Self::Learned(_) | Self::CvSampled(_))
     }
 }
 
@@ -199,6 +206,19 @@ fn forecasts(
         Model::ConstVel => baseline_forecasts(windows, rdb_eval::constant_velocity),
         Model::Linear => baseline_forecasts(windows, rdb_eval::linear_fit),
         Model::Still => baseline_forecasts(windows, rdb_eval::stand_still),
+        Model::CvSampled(noise) => windows
+            .iter()
+            .map(|w| {
+                let seed = window_seed(config.seed, &scene.name, model.name(), w.start);
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                w.agents
+                    .iter()
+                    .map(|a| {
+                        rdb_eval::cv_sampled(a, w.steps, &noise, config.eval.samples, &mut rng)
+                    })
+                    .collect()
+            })
+            .collect(),
     };
     reporter.predict_done();
     Ok(out)
@@ -292,6 +312,56 @@ fn norm_window(scene: &EvalScene, w: &Window) -> Window {
         }
     }
     nw
+}
+
+/// The shortest step (protocol units) whose heading `cv_sampled`'s noise
+/// is fitted on: 5 cm on the ground plane; a thousandth of the image.
+fn cv_min_step(protocol: Protocol) -> f64 {
+    match protocol {
+        Protocol::Paper | Protocol::Robot => 1e-3,
+        Protocol::Benchmark => 0.05,
+    }
+}
+
+/// `cv_sampled`'s noise under `protocol`, fitted on the fold's training
+/// split, never its test scenes: the other scenes of the config (paper,
+/// robot) or every benchmark log of the manifest outside the fold's test
+/// set. `None` when the split holds no moving agent.
+fn fit_cv_noise(
+    protocol: Protocol,
+    fold: &str,
+    config: &TrainConfig,
+    paths: &ReportPaths,
+) -> Result<Option<CvNoise>> {
+    let names: Vec<String> = match protocol {
+        Protocol::Paper | Protocol::Robot => config
+            .scenes
+            .iter()
+            .filter(|s| *s != fold)
+            .cloned()
+            .collect(),
+        Protocol::Benchmark => rdb_core::Manifest::load(&paths.manifest)?
+            .scene
+            .into_iter()
+            .filter(|s| s.protocol == Protocol::Benchmark && s.test_set.as_deref() != Some(fold))
+            .map(|s| s.name)
+            .collect(),
+    };
+    let mut windows = Vec::new();
+    for name in names {
+        if !paths.logs.join(format!("{name}.mcap")).exists() {
+            continue;
+        }
+        let scene = EvalScene::load(&paths.tables, &paths.logs, &name, protocol, |_| {
+            Ok(Vec::new())
+        })?;
+        windows.extend(rdb_eval::windows(protocol, &scene.coords));
+    }
+    Ok(CvNoise::fit(
+        &windows,
+        protocol.max_horizon(),
+        cv_min_step(protocol),
+    ))
 }
 
 /// What one model variant's rows of `scores.arrow` share.
@@ -413,6 +483,11 @@ pub fn report_fold(
         }
         let mut acc: BTreeMap<(String, usize), Accumulator> = BTreeMap::new();
         let mut steps: BTreeMap<String, (Vec<f64>, Vec<usize>)> = BTreeMap::new();
+        let mut list = list.clone();
+        if let Some(noise) = fit_cv_noise(protocol, fold, config, paths)? {
+            results.cv_noise.insert(protocol.name().to_string(), noise);
+            list.push(Model::CvSampled(noise));
+        }
         for scene in &in_protocol {
             let windows = rdb_eval::windows(protocol, &scene.coords);
             let mut by_model = Vec::new();
@@ -427,7 +502,7 @@ pub fn report_fold(
                     config.eval.temperature,
                     reporter,
                 )?;
-                if model.stochastic() {
+                if matches!(model, Model::Learned(_)) {
                     predict_seconds += t.elapsed().as_secs_f64();
                     agent_windows += windows.iter().map(|w| w.agents.len()).sum::<usize>();
                 }

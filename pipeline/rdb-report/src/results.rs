@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use rdb_core::TrainConfig;
-use rdb_eval::{Protocol, Score};
+use rdb_eval::{CvNoise, Protocol, Score};
 use serde::{Deserialize, Serialize};
 
 use crate::{Error, Result};
@@ -48,6 +48,9 @@ pub struct FoldResults {
     pub seconds: f64,
     /// The run config.
     pub config_toml: String,
+    /// `cv_sampled`'s noise per protocol, fitted on the fold's training split.
+    #[serde(default)]
+    pub cv_noise: BTreeMap<String, CvNoise>,
 }
 
 impl FoldResults {
@@ -65,6 +68,7 @@ impl FoldResults {
             phases: Vec::new(),
             seconds: 0.0,
             config_toml: config.to_toml(),
+            cv_noise: BTreeMap::new(),
         }
     }
 
