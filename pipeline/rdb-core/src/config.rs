@@ -137,12 +137,12 @@ pub struct BConfig {
     /// the true positions to its loss; 0 trains on the true positions only.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub rollout: usize,
-    /// How much the rolled path's distance counts against the NLL.
+    /// How much the rolled path's distance counts against the NLL (1 when unset).
     #[serde(default = "BConfig::unit", skip_serializing_if = "is_unit")]
     pub rollout_weight: f64,
     /// Whether each training window turns by a random angle about the
     /// image's centre, drawn afresh every epoch, so that B cannot learn the
-    /// training scenes' walking directions.
+    /// training scenes' walking directions (off when unset).
     #[serde(default, skip_serializing_if = "is_false")]
     pub rotate: bool,
     /// Gradient clipping by global norm.
@@ -461,6 +461,62 @@ impl TrainConfig {
     }
 }
 
+/// The config reference in `docs/training.md`: every setting of the run
+/// config, its crowd default as `rdb train --print-config` prints it, and
+/// its doc comment, generated from the config's JSON Schema.
+pub fn reference() -> String {
+    let schema = serde_json::to_value(schemars::schema_for!(TrainConfig)).unwrap_or_default();
+    let defaults = serde_json::to_value(TrainConfig::default()).unwrap_or_default();
+    let mut rows = Vec::new();
+    reference_rows(&schema, &schema, &defaults, "", &mut rows);
+    let mut out = String::from("| setting | default | meaning |\n|---|---|---|\n");
+    for (key, default, meaning) in rows {
+        out.push_str(&format!("| `{key}` | {default} | {meaning} |\n"));
+    }
+    out
+}
+
+fn reference_rows(
+    root: &serde_json::Value,
+    node: &serde_json::Value,
+    defaults: &serde_json::Value,
+    prefix: &str,
+    rows: &mut Vec<(String, String, String)>,
+) {
+    let resolve = |v: &serde_json::Value| -> serde_json::Value {
+        match v["$ref"].as_str().and_then(|r| r.strip_prefix("#/$defs/")) {
+            Some(name) => root["$defs"][name].clone(),
+            None => v.clone(),
+        }
+    };
+    let Some(props) = resolve(node)["properties"].as_object().cloned() else {
+        return;
+    };
+    for (name, prop) in props {
+        let key = if prefix.is_empty() {
+            name.clone()
+        } else {
+            format!("{prefix}.{name}")
+        };
+        let target = resolve(&prop);
+        if target["properties"].is_object() {
+            reference_rows(root, &target, &defaults[&name], &key, rows);
+            continue;
+        }
+        let default = match &defaults[&name] {
+            serde_json::Value::Null => "(unset)".to_string(),
+            v => format!("`{v}`"),
+        };
+        let meaning = prop["description"]
+            .as_str()
+            .or(target["description"].as_str())
+            .unwrap_or("")
+            .replace('\n', " ")
+            .replace('|', "\\|");
+        rows.push((key, default, meaning));
+    }
+}
+
 fn merge(base: &mut toml::Table, over: toml::Table) {
     for (k, v) in over {
         match (base.get_mut(&k), v) {
@@ -570,6 +626,38 @@ mod tests {
         );
         assert!(TrainConfig::load(Task::Crowd, None, &["b.rollout_weight=-1.0".into()]).is_err());
         assert!(TrainConfig::load(Task::Crowd, None, &["b.rollout=8".into()]).is_err());
+    }
+
+    #[test]
+    fn the_config_reference_in_the_docs_is_the_generated_one() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/training.md");
+        let (begin, end) = (
+            "<!-- config-reference:begin -->\n",
+            "<!-- config-reference:end -->",
+        );
+        let mut doc = std::fs::read_to_string(&path).unwrap();
+        let (head, rest) = doc.split_once(begin).unwrap();
+        let (_, tail) = rest.split_once(end).unwrap();
+        let generated = format!("{head}{begin}{}{end}{tail}", reference());
+        // `RDB_WRITE_SCHEMAS=1 cargo test -p rdb-core` writes it anew.
+        if std::env::var_os("RDB_WRITE_SCHEMAS").is_some() {
+            std::fs::write(&path, &generated).unwrap();
+            doc = generated.clone();
+        }
+        assert!(
+            doc == generated,
+            "docs/training.md's config reference is stale: run RDB_WRITE_SCHEMAS=1 cargo test -p rdb-core"
+        );
+        // Every setting --print-config prints is in it.
+        let printed: toml::Table = toml::from_str(&TrainConfig::default().to_toml()).unwrap();
+        for (section, v) in &printed {
+            match v.as_table() {
+                Some(t) => t.keys().for_each(|k| {
+                    assert!(doc.contains(&format!("`{section}.{k}`")), "{section}.{k}")
+                }),
+                None => assert!(doc.contains(&format!("`{section}`")), "{section}"),
+            }
+        }
     }
 
     #[test]
