@@ -12,7 +12,10 @@ use arrow::array::{
 };
 use arrow::datatypes::{DataType, Field, Schema};
 
-use crate::tables::{column, read_batches, write_batch};
+use arrow::ipc::CompressionType;
+use arrow::ipc::writer::IpcWriteOptions;
+
+use crate::tables::{arrow_err, column, read_batches, write_batch_with};
 use crate::{Error, Protocol, Result};
 
 /// One agent's score in one window (or a window with no scored agent).
@@ -112,7 +115,12 @@ pub fn write_scores(path: &Path, rows: &[ScoreRow]) -> Result<()> {
         count(|r| r.inside_1sigma),
         count(|r| r.inside_2sigma),
     ];
-    write_batch(path, scores_schema(), columns)
+    // A fold's rows run to tens of megabytes; LZ4 frames, which polars and
+    // pyarrow read as they are, make them a fraction of that.
+    let options = IpcWriteOptions::default()
+        .try_with_compression(Some(CompressionType::LZ4_FRAME))
+        .map_err(arrow_err(path))?;
+    write_batch_with(path, scores_schema(), columns, options)
 }
 
 /// Reads a scores table.

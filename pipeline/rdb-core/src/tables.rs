@@ -14,7 +14,7 @@ use arrow::array::{
 };
 use arrow::datatypes::{DataType, Field, Schema};
 use arrow::ipc::reader::FileReader;
-use arrow::ipc::writer::FileWriter;
+use arrow::ipc::writer::{FileWriter, IpcWriteOptions};
 
 use crate::{AgentState, Error, Result, write_atomic};
 
@@ -93,7 +93,7 @@ pub fn agents_schema(scene: &str) -> Schema {
     )
 }
 
-fn arrow_err(path: &Path) -> impl Fn(arrow::error::ArrowError) -> Error + '_ {
+pub(crate) fn arrow_err(path: &Path) -> impl Fn(arrow::error::ArrowError) -> Error + '_ {
     move |source| Error::Arrow {
         path: path.to_path_buf(),
         source,
@@ -101,10 +101,21 @@ fn arrow_err(path: &Path) -> impl Fn(arrow::error::ArrowError) -> Error + '_ {
 }
 
 pub(crate) fn write_batch(path: &Path, schema: Schema, columns: Vec<ArrayRef>) -> Result<()> {
+    write_batch_with(path, schema, columns, IpcWriteOptions::default())
+}
+
+/// Writes one batch with `options` (compression, for one).
+pub(crate) fn write_batch_with(
+    path: &Path,
+    schema: Schema,
+    columns: Vec<ArrayRef>,
+    options: IpcWriteOptions,
+) -> Result<()> {
     let schema = Arc::new(schema);
     let batch = RecordBatch::try_new(schema.clone(), columns).map_err(arrow_err(path))?;
     write_atomic(path, |w| {
-        let mut writer = FileWriter::try_new(w, &schema).map_err(arrow_err(path))?;
+        let mut writer =
+            FileWriter::try_new_with_options(w, &schema, options).map_err(arrow_err(path))?;
         writer.write(&batch).map_err(arrow_err(path))?;
         writer.finish().map_err(arrow_err(path))
     })

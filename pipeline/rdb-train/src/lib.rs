@@ -231,7 +231,7 @@ fn train(
         .iter()
         .flat_map(|s| s.images.iter().map(Vec::as_slice))
         .collect();
-    let r_section = section(&config.r);
+    let r_section = section(&config.r)?;
     let hashes: Vec<&str> = train.iter().map(|s| s.frames_sha256.as_str()).collect();
     let r_key = Stage::R.key(&[&[seed.as_str(), r_section.as_str()][..], &hashes].concat());
     let r_stage = stage(
@@ -261,7 +261,7 @@ fn train(
     let adapt_images: Vec<&[u8]> = test.images[..adapt_n].iter().map(Vec::as_slice).collect();
     let adapt_section = format!(
         "{}adapt_fraction = {}\n",
-        section(&config.adapt),
+        section(&config.adapt)?,
         config.adapt_fraction
     );
     let adapt_key = Stage::RAdapt.key(&[&seed, &adapt_section, &r_key, &test.frames_sha256]);
@@ -292,7 +292,7 @@ fn train(
     // Latents and B's windows are only computed for a stage that will train.
     let mut d_section = format!(
         "{}seq_len = {}\nmax_agents = {}\n",
-        section(&config.d),
+        section(&config.d)?,
         config.seq_len,
         config.max_agents
     );
@@ -346,7 +346,7 @@ fn train(
         .iter()
         .enumerate()
         .map(|(i, v)| {
-            let b_section = section(&config.b.for_inputs(*v));
+            let b_section = section(&config.b.for_inputs(*v))?;
             let key = Stage::B.key(
                 &[
                     &[
@@ -362,9 +362,9 @@ fn train(
             let mut st = stage(Stage::B, key, config.b.optim.epochs, 0, b_section);
             st.name = b_stage_name(i, *v);
             st.dir = cache::Stage::dir_for(&paths.checkpoints, fold, st.name, &st.key);
-            st
+            Ok(st)
         })
-        .collect();
+        .collect::<Result<_>>()?;
     let need_latents = !cache::will_reuse(&d_stage, forced(Stage::D))
         || b_stages
             .iter()
@@ -484,7 +484,7 @@ fn train(
         let windows = data::windows_in(0, adapt_n, len);
         let section = format!(
             "{}seq_len = {}\nmax_agents = {}\nadapt_fraction = {}\n",
-            section(&config.d_adapt),
+            section(&config.d_adapt)?,
             config.seq_len,
             config.max_agents,
             config.adapt_fraction
@@ -672,11 +672,12 @@ fn b_stage_name(i: usize, v: BInputs) -> &'static str {
 mod erased {
     /// A config section as the TOML that goes into its stage's key.
     pub(crate) trait Section {
-        fn toml(&self) -> String;
+        fn toml(&self) -> crate::Result<String>;
     }
     impl<T: serde::Serialize> Section for T {
-        fn toml(&self) -> String {
-            toml::to_string(self).unwrap_or_default()
+        fn toml(&self) -> crate::Result<String> {
+            toml::to_string(self)
+                .map_err(|e| crate::Error::Config(format!("a config section as TOML: {e}")))
         }
     }
 }
