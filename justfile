@@ -72,7 +72,7 @@ bench:
 bench-report fold="zara01":
     {{rdb}} bench report --fold {{fold}}
 
-# Build the CLI on Burn's LibTorch backend into target-tch/ (PyTorch 2.9.0's python; README, Performance).
+# Build the CLI on Burn's LibTorch backend into target-tch/ (PyTorch 2.9.0's python; docs/performance.md).
 build-tch python:
     PATH="$(dirname {{python}}):$PATH" LIBTORCH_USE_PYTORCH=1 CARGO_TARGET_DIR=target-tch \
         cargo build --bin rdb --features rdb-models/tch

@@ -266,7 +266,7 @@ fn ffmpeg_available() -> bool {
 fn real_video_frames_are_decoded_and_a_missing_frame_is_an_error() {
     assert!(
         ffmpeg_available(),
-        "ffmpeg is required (the README's setup installs it)"
+        "ffmpeg is required (tests/setup installs it)"
     );
     let tmp = tempfile::tempdir().unwrap();
     let scene = tmp.path().join("cam");

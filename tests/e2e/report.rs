@@ -8,7 +8,7 @@ use std::process::Command;
 
 use serde_json::Value;
 
-use super::train::{TINY, fixture};
+use super::train::{TINY, fixture, train_args_with};
 use super::{fails, ok, s};
 
 /// TINY with B's ablation variants (the default list) and a small evaluation.
@@ -58,18 +58,12 @@ fn report(dir: &Path, config: &Path, checkpoints: &Path, run: &str) -> String {
 
 /// `rdb train` of fold zara01 with the report's config, as `just train` before `just report`.
 fn train(config: &Path, checkpoints: &Path) {
-    let f = fixture();
-    ok(&[
-        "train",
-        "--fold",
-        "zara01",
-        "--config",
-        s(config),
-        "--tables",
-        s(&f.tables),
-        "--checkpoints",
-        s(checkpoints),
-    ]);
+    ok(&train_args_with(
+        config,
+        &fixture().tables,
+        checkpoints,
+        &[],
+    ));
 }
 
 /// The topics a Foxglove layout names: every key or string that starts
@@ -513,16 +507,13 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
     );
 }
 
-#[test]
-fn report_of_an_untrained_fold_fails_at_once_naming_just_train() {
-    let tmp = tempfile::tempdir().unwrap();
+/// `rdb report` of `fold` with no config of its own, into `dir`: it must fail.
+fn refused_report(fold: &str, dir: &Path) -> String {
     let f = fixture();
-    let ck = tmp.path().join("ck");
-    let started = std::time::Instant::now();
-    let err = fails(&[
+    fails(&[
         "report",
         "--fold",
-        "eth",
+        fold,
         "--tables",
         s(&f.tables),
         "--logs",
@@ -530,10 +521,17 @@ fn report_of_an_untrained_fold_fails_at_once_naming_just_train() {
         "--manifest",
         s(&f.manifest),
         "--checkpoints",
-        s(&ck),
+        s(&dir.join("ck")),
         "--reports",
-        s(&tmp.path().join("r")),
-    ]);
+        s(&dir.join("r")),
+    ])
+}
+
+#[test]
+fn report_of_an_untrained_fold_fails_at_once_naming_just_train() {
+    let tmp = tempfile::tempdir().unwrap();
+    let started = std::time::Instant::now();
+    let err = refused_report("eth", tmp.path());
     assert!(
         started.elapsed().as_secs_f64() < 5.0,
         "{:?}",
@@ -543,7 +541,10 @@ fn report_of_an_untrained_fold_fails_at_once_naming_just_train() {
         err.contains("fold eth is not trained") && err.contains("just train eth"),
         "{err}"
     );
-    assert!(!ck.exists(), "the report wrote under the checkpoints");
+    assert!(
+        !tmp.path().join("ck").exists(),
+        "the report wrote under the checkpoints"
+    );
     assert!(
         !tmp.path().join("r").exists(),
         "the report wrote a run folder"
@@ -553,22 +554,7 @@ fn report_of_an_untrained_fold_fails_at_once_naming_just_train() {
 #[test]
 fn report_names_a_fold_that_is_not_a_scene() {
     let tmp = tempfile::tempdir().unwrap();
-    let f = fixture();
-    let err = fails(&[
-        "report",
-        "--fold",
-        "atlantis",
-        "--tables",
-        s(&f.tables),
-        "--logs",
-        s(&f.logs),
-        "--manifest",
-        s(&f.manifest),
-        "--checkpoints",
-        s(&tmp.path().join("ck")),
-        "--reports",
-        s(&tmp.path().join("r")),
-    ]);
+    let err = refused_report("atlantis", tmp.path());
     assert!(err.contains("atlantis"), "{err}");
 }
 

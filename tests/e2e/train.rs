@@ -116,7 +116,16 @@ fn copy_tables(to: &Path) -> PathBuf {
 
 /// `rdb train` on the fixture's tiny config, fold zara01.
 fn train_args<'a>(tables: &'a Path, checkpoints: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
-    let config = &fixture().config;
+    train_args_with(&fixture().config, tables, checkpoints, extra)
+}
+
+/// `rdb train` of fold zara01 with `config`.
+pub(super) fn train_args_with<'a>(
+    config: &'a Path,
+    tables: &'a Path,
+    checkpoints: &'a Path,
+    extra: &[&'a str],
+) -> Vec<&'a str> {
     let mut args = vec![
         "train",
         "--fold",

@@ -11,7 +11,7 @@
 //! pass of each step's slice of the product fills a zero tensor of the
 //! whole sequence), so the input products stay per step. Fusing the four
 //! gates into two products a step (weights concatenated, output chunked)
-//! made D's and B's steps slower, measured twice (README, "Training"), so
+//! made D's and B's steps slower, measured twice (docs/performance.md, "Training"), so
 //! each gate keeps its own products.
 
 use burn::nn::{Lstm, LstmState};
