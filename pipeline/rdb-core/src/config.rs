@@ -135,15 +135,15 @@ pub struct BConfig {
     /// In training, B also runs the last `rollout` steps of each window on
     /// its own means, as a rollout does, and adds their mean distance from
     /// the true positions to its loss; 0 trains on the true positions only.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default)]
     pub rollout: usize,
-    /// How much the rolled path's distance counts against the NLL (1 when unset).
-    #[serde(default = "BConfig::unit", skip_serializing_if = "is_unit")]
+    /// How much the rolled path's distance counts against the NLL.
+    #[serde(default = "BConfig::unit")]
     pub rollout_weight: f64,
     /// Whether each training window turns by a random angle about the
     /// image's centre, drawn afresh every epoch, so that B cannot learn the
-    /// training scenes' walking directions (off when unset).
-    #[serde(default, skip_serializing_if = "is_false")]
+    /// training scenes' walking directions.
+    #[serde(default)]
     pub rotate: bool,
     /// Gradient clipping by global norm.
     pub clip: f64,
@@ -151,8 +151,7 @@ pub struct BConfig {
     #[serde(flatten)]
     pub optim: OptimConfig,
     /// B's training window in steps. A rollout runs B over the observed and
-    /// the predicted steps (16 or 20), longer than D's `seq_len`. Last, so
-    /// that the stage keys of B from before it was a setting still hold.
+    /// the predicted steps (16 or 20), longer than D's `seq_len`.
     #[serde(default = "BConfig::paper_seq_len")]
     pub seq_len: usize,
 }
@@ -311,22 +310,6 @@ impl BConfig {
             ..self.clone()
         }
     }
-}
-
-/// Whether a count is zero: such settings stay out of the stage keys, so
-/// that adding them retrained nothing.
-fn is_zero(n: &usize) -> bool {
-    *n == 0
-}
-
-/// Whether a switch is off, the behaviour before it was a setting.
-fn is_false(b: &bool) -> bool {
-    !*b
-}
-
-/// Whether a weight is one, the value before it was a setting.
-fn is_unit(w: &f64) -> bool {
-    *w == 1.0
 }
 
 /// A task's defaults: the crowd scenes, or the robot task's configurations.
@@ -603,29 +586,21 @@ mod tests {
     }
 
     #[test]
-    fn b_seq_len_ends_b_section_as_the_stage_keys_before_it_had_it() {
-        // B's stage key hashed its section with `seq_len = 8` appended.
-        let b = toml::to_string(&TrainConfig::default().b).unwrap();
-        assert!(b.ends_with("lr = 0.003\nseq_len = 8\n"), "{b}");
+    fn b_seq_len_and_rollout_are_checked_and_every_setting_is_printed() {
         let c = TrainConfig::load(Task::Crowd, None, &["b.seq_len=20".into()]).unwrap();
         assert_eq!((c.seq_len, c.b.seq_len), (8, 20));
         assert!(TrainConfig::load(Task::Crowd, None, &["b.seq_len=0".into()]).is_err());
-        assert!(b.contains("\nrollout = 4\n"), "{b}");
-        // Off, the setting leaves the section as it was before it existed.
-        let plain = TrainConfig::load(Task::Crowd, None, &["b.rollout=0".into()]).unwrap();
-        assert!(!toml::to_string(&plain.b).unwrap().contains("rollout"));
-        let weighted = TrainConfig::load(Task::Crowd, None, &["b.rollout_weight=0.5".into()]);
-        assert!(
-            toml::to_string(&weighted.unwrap().b)
-                .unwrap()
-                .contains("rollout_weight = 0.5")
-        );
-        assert!(
-            !b.contains("rollout_weight") && !b.contains("rotate"),
-            "{b}"
-        );
         assert!(TrainConfig::load(Task::Crowd, None, &["b.rollout_weight=-1.0".into()]).is_err());
         assert!(TrainConfig::load(Task::Crowd, None, &["b.rollout=8".into()]).is_err());
+        // Settings at their default are printed too (and so keyed).
+        let b = toml::to_string(&TrainConfig::default().b).unwrap();
+        for line in [
+            "rollout = 4\n",
+            "rollout_weight = 1.0\n",
+            "rotate = false\n",
+        ] {
+            assert!(b.contains(line), "{line} in {b}");
+        }
     }
 
     #[test]

@@ -322,10 +322,7 @@ mod tests {
         .unwrap();
         let err = f.check_settings(&other).unwrap_err().to_string();
         assert!(err.contains("b.hidden: 128 -> 7"), "{err}");
-        assert!(
-            err.contains("b.rollout_weight: \"(unset)\" -> 0.5"),
-            "{err}"
-        );
+        assert!(err.contains("b.rollout_weight: 1.0 -> 0.5"), "{err}");
         assert!(err.contains("just train zara01"), "{err}");
         assert_eq!(err.lines().count(), 1);
     }

@@ -66,15 +66,43 @@ struct StageState {
     weights_sha256: Vec<String>,
 }
 
-/// The cache key of a stage: SHA-256 over its name, code version and
-/// every input that determines its weights.
-pub fn stage_key(stage: &str, code_version: u32, inputs: &[&str]) -> String {
-    let mut text = format!("rdb-train stage {stage} v{code_version}\n");
-    for i in inputs {
-        text.push_str(i);
-        text.push('\n');
+/// Everything a stage's weights depend on, and so its cache key: an
+/// explicit struct hashed as canonical JSON (object keys sorted, every
+/// setting written out), so that neither the order of a config's fields nor
+/// a setting left at its default can change a key by accident.
+#[derive(Debug, Clone, Serialize)]
+pub struct StageKey<'a> {
+    /// The layout of this struct ([`KEY_FORMAT`]).
+    pub format: u32,
+    /// The stage's name.
+    pub stage: &'a str,
+    /// Its code version: bumped when its training code changes what it computes.
+    pub code_version: u32,
+    /// The run's seed.
+    pub seed: u64,
+    /// The settings the stage trains with.
+    pub settings: serde_json::Value,
+    /// The keys of the upstream stages it consumes.
+    pub upstream: Vec<&'a str>,
+    /// The SHA-256 of the tables it reads.
+    pub tables: Vec<&'a str>,
+}
+
+/// The layout of [`StageKey`]; bumping it retrains every stage.
+pub const KEY_FORMAT: u32 = 2;
+
+impl StageKey<'_> {
+    /// The key as canonical JSON: what its hash is taken over.
+    pub fn canonical(&self) -> String {
+        // serde_json's maps are sorted by key (no `preserve_order`), so a
+        // `Value` prints canonically.
+        serde_json::to_value(self).map_or_else(|_| String::new(), |v| v.to_string())
     }
-    rdb_core::sha256_hex(text.as_bytes())
+
+    /// SHA-256 of the canonical JSON.
+    pub fn hash(&self) -> String {
+        rdb_core::sha256_hex(self.canonical().as_bytes())
+    }
 }
 
 /// One stage to run.
@@ -262,4 +290,40 @@ pub(crate) fn run<M: Module>(
     };
     stage.reporter.stage_done(&report);
     Ok((model, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(settings: &str) -> StageKey<'static> {
+        StageKey {
+            format: KEY_FORMAT,
+            stage: "b",
+            code_version: 2,
+            seed: 1,
+            settings: serde_json::from_str(settings).unwrap(),
+            upstream: vec!["u"],
+            tables: vec!["t"],
+        }
+    }
+
+    #[test]
+    fn keys_are_canonical_json_of_every_input() {
+        // Field order cannot change a key; any value does.
+        let ordered = key(r#"{"a":1,"b":{"x":2,"y":[3,4]}}"#);
+        assert_eq!(
+            ordered.hash(),
+            key(r#"{"b":{"y":[3,4],"x":2},"a":1}"#).hash()
+        );
+        assert_ne!(
+            ordered.hash(),
+            key(r#"{"a":1,"b":{"x":2,"y":[4,3]}}"#).hash()
+        );
+        assert_ne!(key(r#"{"a":1}"#).hash(), key(r#"{"a":1.5}"#).hash());
+        assert_eq!(
+            key(r#"{"a":1}"#).canonical(),
+            r#"{"code_version":2,"format":2,"seed":1,"settings":{"a":1},"stage":"b","tables":["t"],"upstream":["u"]}"#
+        );
+    }
 }

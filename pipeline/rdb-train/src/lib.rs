@@ -119,9 +119,23 @@ impl Stage {
         }
     }
 
-    /// The stage's cache key over `inputs` (see [`cache::stage_key`]).
-    fn key(self, inputs: &[&str]) -> String {
-        cache::stage_key(self.name(), self.code_version(), inputs)
+    /// The stage's cache key: its settings, upstream keys and input tables.
+    fn key<'a>(
+        self,
+        seed: u64,
+        settings: serde_json::Value,
+        upstream: &[&'a str],
+        tables: &[&'a str],
+    ) -> cache::StageKey<'a> {
+        cache::StageKey {
+            format: cache::KEY_FORMAT,
+            stage: self.name(),
+            code_version: self.code_version(),
+            seed,
+            settings,
+            upstream: upstream.to_vec(),
+            tables: tables.to_vec(),
+        }
     }
 }
 
@@ -208,22 +222,23 @@ fn train(
     let (train, test) = (&scenes[..scenes.len() - 1], &scenes[scenes.len() - 1]);
     let plain = rdb_models::cpu_device();
     let device = plain.clone().autodiff();
-    let seed = config.seed.to_string();
-    let stage =
-        |s: Stage, key: String, epochs: usize, batches: usize, section: String| cache::Stage {
+    let stage = |s: Stage, key: &cache::StageKey, epochs: usize, batches: usize| {
+        let hash = key.hash();
+        cache::Stage {
             name: s.name(),
-            dir: cache::Stage::dir_for(&paths.checkpoints, fold, s.name(), &key),
-            key,
+            dir: cache::Stage::dir_for(&paths.checkpoints, fold, s.name(), &hash),
+            key: hash,
             epochs,
             batches,
             config_toml: format!(
-                "# stage {} of fold {fold}\n{section}\n# whole run config\n{}",
+                "# stage {} of fold {fold}, keyed on {}\n# whole run config\n{}",
                 s.name(),
+                key.canonical(),
                 config.to_toml()
             ),
             reporter,
-        };
-    let section = |v: &dyn erased::Section| v.toml();
+        }
+    };
     let mut reports = Vec::new();
 
     // R on the training scenes' frames.
@@ -231,16 +246,20 @@ fn train(
         .iter()
         .flat_map(|s| s.images.iter().map(Vec::as_slice))
         .collect();
-    let r_section = section(&config.r)?;
     let hashes: Vec<&str> = train.iter().map(|s| s.frames_sha256.as_str()).collect();
-    let r_key = Stage::R.key(&[&[seed.as_str(), r_section.as_str()][..], &hashes].concat());
+    let r_key = Stage::R.key(
+        config.seed,
+        serde_json::json!({ "r": config.r }),
+        &[],
+        &hashes,
+    );
     let r_stage = stage(
         Stage::R,
-        r_key.clone(),
+        &r_key,
         config.r.optim.epochs,
         stages::batches(train_images.len(), config.r.optim.batch),
-        r_section,
     );
+    let r_key = r_stage.key.clone();
     seed_init(&device, config.seed, Stage::R.name());
     let r_init = r_config(config).init(&device);
     let (r, report) = stages::fit_r(
@@ -259,19 +278,21 @@ fn train(
     // R adapted to the test scene: images only, never positions.
     let adapt_n = ((test.len() as f64) * config.adapt_fraction).round() as usize;
     let adapt_images: Vec<&[u8]> = test.images[..adapt_n].iter().map(Vec::as_slice).collect();
-    let adapt_section = format!(
-        "{}adapt_fraction = {}\n",
-        section(&config.adapt)?,
-        config.adapt_fraction
-    );
-    let adapt_key = Stage::RAdapt.key(&[&seed, &adapt_section, &r_key, &test.frames_sha256]);
     let adapt_stage = stage(
         Stage::RAdapt,
-        adapt_key.clone(),
+        &Stage::RAdapt.key(
+            config.seed,
+            serde_json::json!({
+                "adapt": config.adapt,
+                "adapt_fraction": config.adapt_fraction,
+            }),
+            &[&r_key],
+            &[&test.frames_sha256],
+        ),
         config.adapt.epochs,
         stages::batches(adapt_n, config.adapt.batch),
-        adapt_section,
     );
+    let adapt_key = adapt_stage.key.clone();
     let (r_adapted, report) = stages::fit_r(
         &stages::Run {
             stage: &adapt_stage,
@@ -290,28 +311,26 @@ fn train(
     // with `d_test_frames`, also the test scene's adaptation frames as the
     // adapted R encodes them (a D_unsup: no positions).
     // Latents and B's windows are only computed for a stage that will train.
-    let mut d_section = format!(
-        "{}seq_len = {}\nmax_agents = {}\n",
-        section(&config.d)?,
-        config.seq_len,
-        config.max_agents
-    );
-    if config.d_test_frames {
-        d_section.push_str(&format!(
-            "test_frames = true\nadapt_fraction = {}\n",
-            config.adapt_fraction
-        ));
-    }
     let agent_hashes: Vec<&str> = train.iter().map(|s| s.agents_sha256.as_str()).collect();
-    let mut d_inputs = [
-        &[seed.as_str(), d_section.as_str(), r_key.as_str()][..],
-        &agent_hashes,
-    ]
-    .concat();
+    let mut d_upstream = vec![r_key.as_str()];
+    let mut d_tables = agent_hashes.clone();
     if config.d_test_frames {
-        d_inputs.extend([adapt_key.as_str(), test.frames_sha256.as_str()]);
+        d_upstream.push(adapt_key.as_str());
+        d_tables.push(test.frames_sha256.as_str());
     }
-    let d_key = Stage::D.key(&d_inputs);
+    let d_key = Stage::D.key(
+        config.seed,
+        serde_json::json!({
+            "d": config.d,
+            "seq_len": config.seq_len,
+            "max_agents": config.max_agents,
+            "test_frames": config.d_test_frames,
+            // The test frames D trains on, when it does.
+            "adapt_fraction": config.d_test_frames.then_some(config.adapt_fraction),
+        }),
+        &d_upstream,
+        &d_tables,
+    );
     let d_scenes = if config.d_test_frames {
         &scenes[..]
     } else {
@@ -324,11 +343,11 @@ fn train(
     }
     let d_stage = stage(
         Stage::D,
-        d_key.clone(),
+        &d_key,
         config.d.optim.epochs,
         stages::batches(d_windows.len(), config.d.optim.batch),
-        d_section,
     );
+    let d_key = d_stage.key.clone();
     // B on the training scenes with D frozen: the configured inputs, then
     // each ablation variant as its own cached stage.
     let mut variants = if with_b {
@@ -346,25 +365,18 @@ fn train(
         .iter()
         .enumerate()
         .map(|(i, v)| {
-            let b_section = section(&config.b.for_inputs(*v))?;
             let key = Stage::B.key(
-                &[
-                    &[
-                        seed.as_str(),
-                        b_section.as_str(),
-                        r_key.as_str(),
-                        d_key.as_str(),
-                    ][..],
-                    &agent_hashes,
-                ]
-                .concat(),
+                config.seed,
+                serde_json::json!({ "b": config.b.for_inputs(*v) }),
+                &[&r_key, &d_key],
+                &agent_hashes,
             );
-            let mut st = stage(Stage::B, key, config.b.optim.epochs, 0, b_section);
+            let mut st = stage(Stage::B, &key, config.b.optim.epochs, 0);
             st.name = b_stage_name(i, *v);
             st.dir = cache::Stage::dir_for(&paths.checkpoints, fold, st.name, &st.key);
-            Ok(st)
+            st
         })
-        .collect::<Result<_>>()?;
+        .collect();
     let need_latents = !cache::will_reuse(&d_stage, forced(Stage::D))
         || b_stages
             .iter()
@@ -482,20 +494,22 @@ fn train(
     // trained with; the transfer rows take D from their own stages.
     let d = if with_b && config.d_adapt.epochs > 0 {
         let windows = data::windows_in(0, adapt_n, len);
-        let section = format!(
-            "{}seq_len = {}\nmax_agents = {}\nadapt_fraction = {}\n",
-            section(&config.d_adapt)?,
-            config.seq_len,
-            config.max_agents,
-            config.adapt_fraction
+        let key = Stage::DAdapt.key(
+            config.seed,
+            serde_json::json!({
+                "d_adapt": config.d_adapt,
+                "seq_len": config.seq_len,
+                "max_agents": config.max_agents,
+                "adapt_fraction": config.adapt_fraction,
+            }),
+            &[&d_key, &adapt_key],
+            &[&test.frames_sha256],
         );
-        let key = Stage::DAdapt.key(&[&seed, &section, &d_key, &adapt_key, &test.frames_sha256]);
         let st = stage(
             Stage::DAdapt,
-            key,
+            &key,
             config.d_adapt.epochs,
             stages::batches(windows.len(), config.d_adapt.batch),
-            section,
         );
         let test_latents = if cache::will_reuse(&st, forced(Stage::DAdapt)) {
             Vec::new()
@@ -668,20 +682,6 @@ fn b_stage_name(i: usize, v: BInputs) -> &'static str {
         (true, true) => "b_s_l_h",
     }
 }
-
-mod erased {
-    /// A config section as the TOML that goes into its stage's key.
-    pub(crate) trait Section {
-        fn toml(&self) -> crate::Result<String>;
-    }
-    impl<T: serde::Serialize> Section for T {
-        fn toml(&self) -> crate::Result<String> {
-            toml::to_string(self)
-                .map_err(|e| crate::Error::Config(format!("a config section as TOML: {e}")))
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
