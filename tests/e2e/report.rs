@@ -406,6 +406,8 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
         "/d/imagined",
         "/prediction/rdb/overlay",
         "/prediction/rdb/points",
+        "/camera/calibration",
+        "/camera/prediction/rdb",
     ] {
         assert!(topics.iter().any(|x| x == t), "{t} missing from {topics:?}");
     }
@@ -422,6 +424,20 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
             "the layout's {t} is not in {topics:?}"
         );
     }
+
+    // The review log opens in Rerun's web viewer (headless chromium) with the
+    // shipped blueprint: its views, no errors, predictions over the camera.
+    let viewed = Command::new("python3")
+        .arg(super::project().join("tests/interop/rerun_web.py"))
+        .arg(&paper_log)
+        .output()
+        .expect("python3 with rerun-sdk and playwright: tests/setup installs them into .venv");
+    assert!(
+        viewed.status.success(),
+        "the review log does not open in Rerun's web viewer: {}{}",
+        String::from_utf8_lossy(&viewed.stdout),
+        String::from_utf8_lossy(&viewed.stderr)
+    );
 
     // Figures and documents.
     for f in [

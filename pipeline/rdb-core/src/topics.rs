@@ -2,6 +2,8 @@
 
 /// Camera frames (`foxglove.CompressedImage` or `foxglove.RawImage`).
 pub const CAMERA: &str = "/camera/image";
+/// The camera's pinhole (`foxglove.CameraCalibration`), in review logs.
+pub const CAMERA_CALIBRATION: &str = "/camera/calibration";
 /// Per-frame agent states (`rdb.AgentStates`, JSON).
 pub const AGENTS: &str = "/agents";
 /// Agents drawn over the camera image (`foxglove.ImageAnnotations`).
@@ -44,4 +46,12 @@ pub fn prediction_world(model: &str) -> String {
 /// draws (it does not draw image annotations or scene updates).
 pub fn prediction_points(model: &str) -> String {
     format!("/prediction/{model}/points")
+}
+
+/// A model's predicted points in the camera frame at unit depth
+/// (`foxglove.PointCloud`), which `/camera/calibration` projects onto the
+/// camera image: how Rerun draws predictions over the camera. Under
+/// `/camera` so that one view's subtree holds the image and what it shows.
+pub fn prediction_on_camera(model: &str) -> String {
+    format!("/camera/prediction/{model}")
 }

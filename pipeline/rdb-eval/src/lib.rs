@@ -18,6 +18,7 @@
 
 mod baselines;
 mod metrics;
+mod run_metrics;
 mod windows;
 
 pub use baselines::{CvNoise, constant_velocity, cv_sampled, linear_fit, stand_still};
@@ -26,6 +27,7 @@ pub use metrics::{
     window_scores,
 };
 pub use rdb_core::Protocol;
+pub use run_metrics::{AVERAGE, Metrics, ModelScores};
 pub use windows::{AgentWindow, Tracks, Window, windows};
 
 /// One model's prediction of one agent in one window, in protocol coordinates.

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use base64::Engine;
 use plotters::prelude::*;
-use rdb_eval::{Protocol, Score};
+use rdb_eval::{AVERAGE, Metrics, Protocol, Score};
 
 use crate::Result;
 use crate::figures::{model_colour, png, s};
@@ -44,7 +44,7 @@ const PUBLISHED_CONST_VEL: [(&str, f64, f64); 6] = [
     ("univ", 0.52, 1.17),
     ("zara01", 0.43, 0.96),
     ("zara02", 0.33, 0.73),
-    ("average", 0.52, 1.14),
+    (AVERAGE, 0.52, 1.14),
 ];
 
 /// Published averages on the benchmark (best of 20 unless said).
@@ -68,68 +68,22 @@ enum Block {
     Figure(String, String),
 }
 
-type Metrics = BTreeMap<String, BTreeMap<String, BTreeMap<String, BTreeMap<String, Score>>>>;
-
-/// `protocol -> scene -> model -> horizon -> score`, with an `average`
-/// scene over the folds present (means of the scores, sums of the counts).
-fn metrics(folds: &[FoldResults]) -> Metrics {
-    let mut m: Metrics = BTreeMap::new();
+/// `metrics.json` of the folds present, with each protocol's average scene.
+fn metrics(folds: &[FoldResults], transfers: &[TransferResults]) -> Metrics {
+    let mut m = Metrics::default();
     for f in folds {
         for (protocol, models) in &f.metrics {
-            m.entry(protocol.clone())
+            m.protocols
+                .entry(*protocol)
                 .or_default()
                 .insert(f.fold.clone(), models.clone());
         }
     }
-    for scenes in m.values_mut() {
-        let mut sums: BTreeMap<(String, String), Vec<Score>> = BTreeMap::new();
-        for models in scenes.values() {
-            for (model, horizons) in models {
-                for (h, s) in horizons {
-                    sums.entry((model.clone(), h.clone())).or_default().push(*s);
-                }
-            }
-        }
-        let n_scenes = scenes.len();
-        let mut average: BTreeMap<String, BTreeMap<String, Score>> = BTreeMap::new();
-        for ((model, h), v) in sums {
-            if v.len() != n_scenes {
-                continue;
-            }
-            let n = v.len() as f64;
-            let mean = |g: &dyn Fn(&Score) -> f64| v.iter().map(g).sum::<f64>() / n;
-            let opt = |g: &dyn Fn(&Score) -> Option<f64>| {
-                v.iter()
-                    .map(g)
-                    .collect::<Option<Vec<f64>>>()
-                    .map(|x| x.iter().sum::<f64>() / n)
-            };
-            average.entry(model).or_default().insert(
-                h,
-                Score {
-                    ade: mean(&|s| s.ade),
-                    fde: mean(&|s| s.fde),
-                    windows: v.iter().map(|s| s.windows).sum(),
-                    agents: v.iter().map(|s| s.agents).sum(),
-                    nll: opt(&|s| s.nll),
-                    coverage_1sigma: opt(&|s| s.coverage_1sigma),
-                    coverage_2sigma: opt(&|s| s.coverage_2sigma),
-                },
-            );
-        }
-        scenes.insert("average".to_string(), average);
+    m.add_averages();
+    for t in transfers {
+        m.transfer.insert(t.target.clone(), t.metrics.clone());
     }
     m
-}
-
-fn get<'a>(
-    m: &'a Metrics,
-    protocol: &str,
-    scene: &str,
-    model: &str,
-    h: usize,
-) -> Option<&'a Score> {
-    m.get(protocol)?.get(scene)?.get(model)?.get(&h.to_string())
 }
 
 fn pair(s: Option<&Score>) -> String {
@@ -149,12 +103,7 @@ pub fn write_documents(out: &Path) -> Result<()> {
     if folds.is_empty() && transfers.is_empty() {
         return Ok(());
     }
-    let mut m = metrics(&folds);
-    for t in &transfers {
-        m.entry("transfer".to_string())
-            .or_default()
-            .insert(t.target.clone(), t.metrics.clone());
-    }
+    let m = metrics(&folds, &transfers);
     write_text(
         &out.join("metrics.json"),
         &serde_json::to_string_pretty(&m).unwrap_or_default(),
@@ -188,7 +137,7 @@ fn fold_sections(
         .iter()
         .copied()
         .filter(|s| fold_names.contains(s))
-        .chain(["average"])
+        .chain([AVERAGE])
         .collect();
     let samples = folds[0].samples;
     let best = format!("@best{samples}");
@@ -225,8 +174,8 @@ fn fold_sections(
         (12, "rdb@mean", "single prediction"),
     ] {
         if let (Some(r), Some(c)) = (
-            get(m, "paper", "average", variant, h),
-            get(m, "paper", "average", "const_vel", h),
+            m.get(Protocol::Paper, AVERAGE, variant, h),
+            m.get(Protocol::Paper, AVERAGE, "const_vel", h),
         ) {
             let paper = PAPER_TABLE_I.iter().find(|p| p.0 == "rdb" && p.1 == h);
             goals.push(vec![
@@ -241,8 +190,8 @@ fn fold_sections(
         }
     }
     if let (Some(r), Some(c)) = (
-        get(m, "benchmark", "average", "rdb@mean", 12),
-        get(m, "benchmark", "average", "const_vel", 12),
+        m.get(Protocol::Benchmark, AVERAGE, "rdb@mean", 12),
+        m.get(Protocol::Benchmark, AVERAGE, "const_vel", 12),
     ) {
         goals.push(vec![
             "benchmark: RDB single prediction below constant velocity".to_string(),
@@ -252,7 +201,7 @@ fn fold_sections(
             "published constant velocity 0.52 / 1.14".to_string(),
         ]);
     }
-    if let Some(r) = get(m, "benchmark", "average", &format!("rdb{best}"), 12) {
+    if let Some(r) = m.get(Protocol::Benchmark, AVERAGE, &format!("rdb{best}"), 12) {
         goals.push(vec![
             format!("benchmark: RDB best of {samples} below Social-STGCNN"),
             format!("{:.3} / {:.3}", r.ade, r.fde),
@@ -262,8 +211,8 @@ fn fold_sections(
         ]);
     }
     if let (Some(r), Some(b)) = (
-        get(m, "robot", "average", "rdb", 32),
-        get(m, "robot", "average", "b_lstm", 32),
+        m.get(Protocol::Robot, AVERAGE, "rdb", 32),
+        m.get(Protocol::Robot, AVERAGE, "b_lstm", 32),
     ) {
         goals.push(vec![
             "robot: RDB (one rollout) at most half of B(s)'s ADE".to_string(),
@@ -317,7 +266,11 @@ fn fold_sections(
             .iter()
             .map(|model| {
                 let mut row = vec![model.clone()];
-                row.extend(scenes.iter().map(|sc| pair(get(m, "paper", sc, model, h))));
+                row.extend(
+                    scenes
+                        .iter()
+                        .map(|sc| pair(m.get(Protocol::Paper, sc, model, h))),
+                );
                 row.push(
                     PAPER_TABLE_I
                         .iter()
@@ -347,11 +300,10 @@ fn fold_sections(
         .map(|(model, label)| {
             let mut row = vec![(*label).to_string()];
             for h in [8, 12] {
-                row.push(pair(get(m, "paper", "average", model, h)));
-                row.push(pair(get(
-                    m,
-                    "paper",
-                    "average",
+                row.push(pair(m.get(Protocol::Paper, AVERAGE, model, h)));
+                row.push(pair(m.get(
+                    Protocol::Paper,
+                    AVERAGE,
                     &format!("{model}@mean"),
                     h,
                 )));
@@ -401,7 +353,7 @@ fn fold_sections(
             row.extend(
                 scenes
                     .iter()
-                    .map(|sc| pair(get(m, "benchmark", sc, model, 12))),
+                    .map(|sc| pair(m.get(Protocol::Benchmark, sc, model, 12))),
             );
             row
         })
@@ -417,7 +369,7 @@ fn fold_sections(
     for (name, a, f) in PUBLISHED_BENCHMARK {
         let mut row = vec![format!("{name}, published")];
         row.extend(scenes.iter().map(|sc| {
-            if *sc == "average" {
+            if *sc == AVERAGE {
                 format!("{a:.2} / {f:.2}")
             } else {
                 String::new()
@@ -429,7 +381,7 @@ fn fold_sections(
     let counts: Vec<Vec<String>> = scenes
         .iter()
         .filter_map(|sc| {
-            get(m, "benchmark", sc, "const_vel", 12).map(|s| {
+            m.get(Protocol::Benchmark, sc, "const_vel", 12).map(|s| {
                 vec![
                     (*sc).to_string(),
                     s.windows.to_string(),
@@ -456,7 +408,7 @@ fn fold_sections(
     )));
     let mut rows = Vec::new();
     for protocol in Protocol::ALL {
-        let (horizon, protocol) = (protocol.max_horizon(), protocol.name());
+        let horizon = protocol.max_horizon();
         for model in [
             "rdb",
             "rdb@mean",
@@ -465,7 +417,7 @@ fn fold_sections(
             "b_s_l@mean",
             "b_s_h@mean",
         ] {
-            if let Some(sc) = get(m, protocol, "average", model, horizon) {
+            if let Some(sc) = m.get(protocol, AVERAGE, model, horizon) {
                 rows.push(vec![
                     protocol.to_string(),
                     model.to_string(),
@@ -490,7 +442,7 @@ fn fold_sections(
     ));
 
     // The robot task.
-    if let Some(robot) = m.get("robot") {
+    if let Some(robot) = m.protocols.get(&Protocol::Robot) {
         doc.push(Block::Heading(
             2,
             "Robot task (normalised pixels, observe 12, predict 32)".to_string(),
@@ -498,7 +450,7 @@ fn fold_sections(
         doc.push(Block::Para(format!(
             "Trained on the four clockwise gear configurations, tested on the anticlockwise one (`rdb train --task robot --fold robot_acw`). ADE / FDE over every 44-frame window, means over windows; `{best}` is the best of {samples} rollouts; `still` holds the last observed position (the gripper hovers over every gear, so standing still is a floor to beat). The paper reports ADE only."
         )));
-        let test_scenes: Vec<&String> = robot.keys().filter(|k| *k != "average").collect();
+        let test_scenes: Vec<&String> = robot.keys().filter(|k| *k != AVERAGE).collect();
         let mut header = vec!["model".to_string()];
         header.extend(test_scenes.iter().map(|s| (*s).clone()));
         header.push("paper ADE".to_string());
@@ -519,7 +471,7 @@ fn fold_sections(
             row.extend(
                 test_scenes
                     .iter()
-                    .map(|sc| pair(get(m, "robot", sc, model, 32))),
+                    .map(|sc| pair(m.get(Protocol::Robot, sc, model, 32))),
             );
             row.push(
                 PAPER_ROBOT
@@ -652,14 +604,8 @@ fn transfer_section(
             let mut cells = vec![format!("`{row}`: {}", row_label(row))];
             for t in transfers {
                 let h = t.horizon();
-                cells.push(pair(get(m, "transfer", &t.target, row, h)));
-                cells.push(pair(get(
-                    m,
-                    "transfer",
-                    &t.target,
-                    &format!("{row}@mean"),
-                    h,
-                )));
+                cells.push(pair(m.transfer_score(&t.target, row, h)));
+                cells.push(pair(m.transfer_score(&t.target, &format!("{row}@mean"), h)));
                 cells.push(
                     PAPER_TRANSFER
                         .iter()
@@ -674,13 +620,7 @@ fn transfer_section(
     let mut reference = vec!["constant velocity (the target fold's `rdb report`)".to_string()];
     for t in transfers {
         let h = t.horizon();
-        reference.push(pair(get(
-            m,
-            t.protocol.name(),
-            &t.target_fold,
-            "const_vel",
-            h,
-        )));
+        reference.push(pair(m.get(t.protocol, &t.target_fold, "const_vel", h)));
         reference.push(String::new());
         reference.push(String::new());
     }
@@ -720,7 +660,7 @@ fn transfer_bars(path: &Path, transfers: &[TransferResults], m: &Metrics) -> Res
                 .copied()
                 .filter(|r| t.metrics.contains_key(*r))
                 .collect();
-            let value = |name: &str| get(m, "transfer", &t.target, name, h).map_or(0.0, |s| s.ade);
+            let value = |name: &str| m.transfer_score(&t.target, name, h).map_or(0.0, |s| s.ade);
             let top = rows
                 .iter()
                 .flat_map(|r| [value(r), value(&format!("{r}@mean"))])
@@ -903,12 +843,12 @@ fn html(doc: &[Block], out: &Path) -> String {
 /// Mean displacement error at each predicted step, averaged over the folds, per protocol.
 fn error_vs_horizon(path: &Path, folds: &[FoldResults]) -> Result<()> {
     let models = ["rdb", "rdb@mean", "b_lstm", "const_vel", "linear"];
-    let mut curves: BTreeMap<(&str, &str), Vec<f64>> = BTreeMap::new();
-    for protocol in ["paper", "benchmark"] {
+    let mut curves: BTreeMap<(Protocol, &str), Vec<f64>> = BTreeMap::new();
+    for protocol in [Protocol::Paper, Protocol::Benchmark] {
         for model in models {
             let per_fold: Vec<&Vec<f64>> = folds
                 .iter()
-                .filter_map(|f| f.step_errors.get(protocol)?.get(model))
+                .filter_map(|f| f.step_errors.get(&protocol)?.get(model))
                 .collect();
             if per_fold.is_empty() {
                 continue;
@@ -922,10 +862,10 @@ fn error_vs_horizon(path: &Path, folds: &[FoldResults]) -> Result<()> {
     }
     png(path, (1200, 460), |root| {
         let panels = root.split_evenly((1, 2));
-        for (area, (protocol, unit)) in panels
-            .iter()
-            .zip([("paper", "normalised image units"), ("benchmark", "meters")])
-        {
+        for (area, (protocol, unit)) in panels.iter().zip([
+            (Protocol::Paper, "normalised image units"),
+            (Protocol::Benchmark, "meters"),
+        ]) {
             let here: Vec<(&str, &Vec<f64>)> = models
                 .iter()
                 .filter_map(|m| curves.get(&(protocol, *m)).map(|c| (*m, c)))
@@ -992,7 +932,7 @@ fn bar_models(m: &Metrics, scenes: &[&str]) -> Vec<&'static str> {
         .filter(|mo| {
             scenes
                 .iter()
-                .any(|sc| get(m, "paper", sc, mo, 12).is_some())
+                .any(|sc| m.get(Protocol::Paper, sc, mo, 12).is_some())
         })
         .collect()
 }
@@ -1005,7 +945,7 @@ fn scene_bars(path: &Path, m: &Metrics, scenes: &[&str]) -> Result<()> {
         .map(|sc| {
             models
                 .iter()
-                .map(|mo| get(m, "paper", sc, mo, 12).map_or(0.0, |s| s.ade))
+                .map(|mo| m.get(Protocol::Paper, sc, mo, 12).map_or(0.0, |s| s.ade))
                 .collect()
         })
         .collect();
@@ -1173,19 +1113,20 @@ mod tests {
             coverage_1sigma: None,
             coverage_2sigma: None,
         };
-        let mut m = Metrics::new();
+        let mut m = Metrics::default();
         for (scene, model) in [
             ("eth", "rdb"),
             ("zara01", "const_vel"),
             ("zara01", "linear"),
         ] {
-            m.entry("paper".into())
+            m.protocols
+                .entry(Protocol::Paper)
                 .or_default()
                 .entry(scene.into())
                 .or_default()
                 .entry(model.into())
                 .or_default()
-                .insert("12".into(), score);
+                .insert(12, score);
         }
         assert_eq!(bar_models(&m, &["eth", "zara01"]), ["rdb", "const_vel"]);
         assert_eq!(bar_models(&m, &["zara01"]), ["const_vel"]);

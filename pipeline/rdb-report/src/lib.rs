@@ -30,7 +30,7 @@ use rdb_eval::{
 use rdb_models::{FoldContract, TrainedFold};
 
 pub use document::write_documents;
-pub use results::{FoldResults, ModelScores, SweepPoint};
+pub use results::{FoldResults, SweepPoint};
 pub use transfer::{
     ROWS as TRANSFER_ROWS, TransferResults, TransferTask, check_rows as check_transfer_rows,
     scene_module_configs, transfer,
@@ -485,7 +485,7 @@ pub fn report_fold(
         let mut steps: BTreeMap<String, (Vec<f64>, Vec<usize>)> = BTreeMap::new();
         let mut list = list.clone();
         if let Some(noise) = fit_cv_noise(protocol, fold, config, paths)? {
-            results.cv_noise.insert(protocol.name().to_string(), noise);
+            results.cv_noise.insert(protocol, noise);
             list.push(Model::CvSampled(noise));
         }
         for scene in &in_protocol {
@@ -580,7 +580,7 @@ pub fn report_fold(
                 .collect();
             results
                 .step_errors
-                .entry(protocol.name().to_string())
+                .entry(protocol)
                 .or_default()
                 .insert(variant, curve);
         }

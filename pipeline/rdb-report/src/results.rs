@@ -4,13 +4,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use rdb_core::TrainConfig;
-use rdb_eval::{CvNoise, Protocol, Score};
+use rdb_eval::{CvNoise, ModelScores, Protocol, Score};
 use serde::{Deserialize, Serialize};
 
 use crate::{Error, Result};
-
-/// Scores by model (with `@mean` / `@best20` variants) and horizon.
-pub type ModelScores = BTreeMap<String, BTreeMap<String, Score>>;
 
 /// One point of the temperature sweep.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -29,9 +26,9 @@ pub struct FoldResults {
     /// The test scene.
     pub fold: String,
     /// `protocol -> model -> horizon -> score`, the fold's test set as one scene.
-    pub metrics: BTreeMap<String, ModelScores>,
+    pub metrics: BTreeMap<Protocol, ModelScores>,
     /// `protocol -> model -> mean displacement error at each predicted step`.
-    pub step_errors: BTreeMap<String, BTreeMap<String, Vec<f64>>>,
+    pub step_errors: BTreeMap<Protocol, BTreeMap<String, Vec<f64>>>,
     /// RDB's scores against D's temperature (paper protocol, horizon 12).
     pub sweep: Vec<SweepPoint>,
     /// Samples per agent and window.
@@ -50,7 +47,7 @@ pub struct FoldResults {
     pub config_toml: String,
     /// `cv_sampled`'s noise per protocol, fitted on the fold's training split.
     #[serde(default)]
-    pub cv_noise: BTreeMap<String, CvNoise>,
+    pub cv_noise: BTreeMap<Protocol, CvNoise>,
 }
 
 impl FoldResults {
@@ -75,11 +72,11 @@ impl FoldResults {
     /// Records one score.
     pub(crate) fn insert(&mut self, protocol: Protocol, model: &str, horizon: usize, score: Score) {
         self.metrics
-            .entry(protocol.name().to_string())
+            .entry(protocol)
             .or_default()
             .entry(model.to_string())
             .or_default()
-            .insert(horizon.to_string(), score);
+            .insert(horizon, score);
     }
 
     fn path(out: &Path, fold: &str) -> std::path::PathBuf {

@@ -5,15 +5,15 @@ use std::path::Path;
 
 use burn::prelude::*;
 use foxglove::messages::{
-    Color, ImageAnnotations, LinePrimitive, PackedElementField, Point2, Point3, PointCloud,
-    PointsAnnotation, Pose, Quaternion, RawImage, SceneEntity, SceneUpdate, Timestamp, Vector3,
-    line_primitive, packed_element_field, points_annotation,
+    CameraCalibration, Color, ImageAnnotations, LinePrimitive, PackedElementField, Point2, Point3,
+    PointCloud, PointsAnnotation, Pose, Quaternion, RawImage, SceneEntity, SceneUpdate, Timestamp,
+    Vector3, line_primitive, packed_element_field, points_annotation,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rdb_core::TrainConfig;
 use rdb_core::{MetricsKind, MetricsMessage, Prediction, topics};
-use rdb_eval::{Accumulator, Forecast, Pick, Protocol, Window};
+use rdb_eval::{Accumulator, Forecast, Pick, Protocol, Score, Window};
 use rdb_log::{ChannelId, McapFile, McapRecording};
 use rdb_models::MdnRnn;
 use rdb_models::TrainedFold;
@@ -86,6 +86,28 @@ struct Channels {
     overlay: ChannelId,
     world: Option<ChannelId>,
     points: ChannelId,
+    image: ChannelId,
+}
+
+impl Channels {
+    fn add(file: &mut McapFile, model: &str, has_ground: bool) -> Result<Self> {
+        Ok(Self {
+            json: file.add_json_channel(
+                &topics::prediction(model),
+                "rdb.Prediction",
+                rdb_log::PREDICTION_SCHEMA,
+            )?,
+            overlay: file
+                .add_foxglove_channel::<ImageAnnotations>(&topics::prediction_overlay(model))?,
+            world: if has_ground {
+                Some(file.add_foxglove_channel::<SceneUpdate>(&topics::prediction_world(model))?)
+            } else {
+                None
+            },
+            points: file.add_foxglove_channel::<PointCloud>(&topics::prediction_points(model))?,
+            image: file.add_foxglove_channel::<PointCloud>(&topics::prediction_on_camera(model))?,
+        })
+    }
 }
 
 /// Writes the review log `path`: the scene log, every model's predictions
@@ -100,204 +122,271 @@ pub(crate) fn write(
 ) -> Result<()> {
     let mut file = McapFile::create(path)?;
     file.copy_from(&McapRecording::open(&scene.log)?)?;
-    let protocol = scene.protocol;
+    write_calibration(&mut file, scene)?;
     let has_ground = scene.to_ground([0.5, 0.5]).is_some();
-    let mut channels = Vec::new();
-    for (model, _) in by_model {
-        channels.push(Channels {
-            json: file.add_json_channel(
-                &topics::prediction(model),
-                "rdb.Prediction",
-                rdb_log::PREDICTION_SCHEMA,
-            )?,
-            overlay: file
-                .add_foxglove_channel::<ImageAnnotations>(&topics::prediction_overlay(model))?,
-            world: if has_ground {
-                Some(file.add_foxglove_channel::<SceneUpdate>(&topics::prediction_world(model))?)
-            } else {
-                None
-            },
-            points: file.add_foxglove_channel::<PointCloud>(&topics::prediction_points(model))?,
-        });
-    }
+    let channels = by_model
+        .iter()
+        .map(|(model, _)| Channels::add(&mut file, model, has_ground))
+        .collect::<Result<Vec<_>>>()?;
     let metrics = file.add_json_channel(topics::METRICS, "rdb.Metrics", rdb_log::METRICS_SCHEMA)?;
-    let horizon = protocol.max_horizon();
     for ((model, forecasts), ch) in by_model.iter().zip(&channels) {
         let mut running = Accumulator::default();
         for (w, fs) in windows.iter().zip(forecasts) {
-            let t = scene.timestamps[w.start + protocol.observe() - 1];
-            let mut overlay = ImageAnnotations::default();
-            let mut entities = Vec::new();
-            let mut cloud: Vec<([f64; 2], [u8; 3])> = Vec::new();
-            for (a, f) in w.agents.iter().zip(fs) {
-                let msg = Prediction {
-                    protocol,
-                    model: (*model).to_string(),
-                    window_start: w.start_frame,
-                    agent: a.id,
-                    observed: a
-                        .observed
-                        .iter()
-                        .map(|p| p.map(|p| round(protocol, p)))
-                        .collect(),
-                    truth: a
-                        .truth
-                        .iter()
-                        .map(|p| p.map(|p| round(protocol, p)))
-                        .collect(),
-                    horizons: w.horizons.clone(),
-                    samples: f
-                        .samples
-                        .iter()
-                        .map(|s| s.iter().map(|p| round(protocol, *p)).collect())
-                        .collect(),
-                    mean: f.mean.iter().map(|p| round(protocol, *p)).collect(),
-                    sigma: f
-                        .gaussians
-                        .iter()
-                        .map(|g| g.sigma.map(|s| (s * 1e6).round() / 1e6))
-                        .collect(),
-                    rho: f
-                        .gaussians
-                        .iter()
-                        .map(|g| (g.rho * 1e6).round() / 1e6)
-                        .collect(),
-                };
-                file.write_json(ch.json, t, &msg)?;
-                let observed: Vec<[f64; 2]> = a.observed.iter().flatten().copied().collect();
-                let truth: Vec<[f64; 2]> = a.truth.iter().flatten().copied().collect();
-                let strokes: Vec<Stroke> =
-                    std::iter::once(Stroke::new(observed.clone(), OBSERVED, 1.0, 2.0))
-                        .chain(std::iter::once(Stroke::new(truth, TRUTH, 1.0, 2.0)))
-                        .chain(
-                            f.samples
-                                .iter()
-                                .map(|s| Stroke::new(with_start(&observed, s), SAMPLE, 0.35, 1.0)),
-                        )
-                        .chain(std::iter::once(Stroke::new(
-                            with_start(&observed, &f.mean),
-                            MEAN,
-                            1.0,
-                            3.0,
-                        )))
-                        .collect();
-                for Stroke {
-                    line,
-                    colour,
-                    alpha,
-                    thickness,
-                } in &strokes
-                {
-                    let pixels: Vec<Point2> = line
-                        .iter()
-                        .filter_map(|p| scene.to_pixel(*p))
-                        .map(|(row, col)| Point2 { x: col, y: row })
-                        .collect();
-                    if pixels.len() > 1 {
-                        overlay.points.push(PointsAnnotation {
-                            timestamp: Some(stamp(t)),
-                            r#type: points_annotation::Type::LineStrip as i32,
-                            points: pixels,
-                            outline_color: Some(rgba(*colour, *alpha)),
-                            thickness: *thickness,
-                            ..Default::default()
-                        });
-                    }
-                    let ground: Vec<Point3> = line
-                        .iter()
-                        .filter_map(|p| scene.to_ground(*p))
-                        .map(|g| Point3 {
-                            x: g[0],
-                            y: g[1],
-                            z: 0.05,
-                        })
-                        .collect();
-                    if ground.len() > 1 {
-                        entities.push(LinePrimitive {
-                            r#type: line_primitive::Type::LineStrip as i32,
-                            pose: Some(identity()),
-                            thickness: thickness * 0.02,
-                            scale_invariant: false,
-                            points: ground,
-                            color: Some(rgba(*colour, *alpha)),
-                            ..Default::default()
-                        });
-                    }
-                }
-                for stroke in strokes.iter().skip(1) {
-                    cloud.extend(stroke.line.iter().map(|p| (*p, stroke.colour)));
-                }
-            }
-            file.write_foxglove(ch.overlay, t, &overlay)?;
-            if let Some(world) = ch.world {
-                let update = SceneUpdate {
-                    deletions: Vec::new(),
-                    entities: vec![SceneEntity {
-                        timestamp: Some(stamp(t)),
-                        frame_id: topics::WORLD_FRAME_ID.to_string(),
-                        id: format!("prediction/{model}"),
-                        lines: entities,
-                        ..Default::default()
-                    }],
-                };
-                file.write_foxglove(world, t, &update)?;
-            }
-            file.write_foxglove(ch.points, t, &point_cloud(scene, t, &cloud))?;
-            // The window's own score, and the running score of the test log so far.
-            let mut one = Accumulator::default();
-            let window_slice = std::slice::from_ref(w);
-            let forecast_slice = std::slice::from_ref(fs);
-            if w.horizons.contains(&horizon) {
-                for acc in [&mut one, &mut running] {
-                    rdb_eval::score_into(
-                        acc,
-                        protocol,
-                        window_slice,
-                        forecast_slice,
-                        horizon,
-                        Pick::First,
-                        spread_floor(protocol),
-                    );
-                }
-            }
-            if let (Some(s), Some(r)) = (one.finish(), running.finish()) {
-                let msg = MetricsMessage {
-                    kind: MetricsKind::Window,
-                    protocol,
-                    model: model.to_string(),
-                    horizon,
-                    window_start: Some(w.start_frame),
-                    ade: s.ade,
-                    fde: s.fde,
-                    running_ade: Some(r.ade),
-                    running_fde: Some(r.fde),
-                    windows: r.windows,
-                    agents: r.agents,
-                };
+            let t = scene.timestamps[w.start + scene.protocol.observe() - 1];
+            write_window(&mut file, scene, model, w, fs, ch, t)?;
+            if let Some(msg) = window_metrics(scene.protocol, model, w, fs, &mut running) {
                 file.write_json(metrics, t, &msg)?;
             }
         }
         if let Some(r) = running.finish() {
             let end = scene.timestamps.last().copied().unwrap_or(0);
-            let msg = MetricsMessage {
-                kind: MetricsKind::Summary,
-                protocol,
-                model: model.to_string(),
-                horizon,
-                window_start: None,
-                ade: r.ade,
-                fde: r.fde,
-                running_ade: None,
-                running_fde: None,
-                windows: r.windows,
-                agents: r.agents,
-            };
+            let msg = metrics_message(MetricsKind::Summary, scene.protocol, model, None, &r, None);
             file.write_json(metrics, end, &msg)?;
         }
     }
     write_frames(&mut file, scene, models, config)?;
     file.finish()?;
     Ok(())
+}
+
+/// The camera as a pinhole whose focal length is the image width and whose
+/// principal point is the image centre: the points of
+/// `/camera/prediction/<model>` (pixels at unit depth) then project onto the
+/// camera image in viewers that draw 3D points through a calibration, as
+/// Rerun's 2D views do with a pinhole. Written once, at the log's first time.
+fn write_calibration(file: &mut McapFile, scene: &EvalScene) -> Result<()> {
+    let (f, cx, cy) = pinhole(scene);
+    let t = scene.timestamps.first().copied().unwrap_or(0);
+    let ch = file.add_foxglove_channel::<CameraCalibration>(topics::CAMERA_CALIBRATION)?;
+    let msg = CameraCalibration {
+        timestamp: Some(stamp(t)),
+        frame_id: topics::CAMERA_FRAME_ID.to_string(),
+        width: scene.meta.width,
+        height: scene.meta.height,
+        distortion_model: String::new(),
+        d: Vec::new(),
+        k: vec![f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0],
+        r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: vec![f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+    };
+    file.write_foxglove(ch, t, &msg)?;
+    Ok(())
+}
+
+/// One agent's prediction as the `rdb.Prediction` message.
+fn prediction_message(
+    protocol: Protocol,
+    model: &str,
+    w: &Window,
+    a: &rdb_eval::AgentWindow,
+    f: &Forecast,
+) -> Prediction {
+    let round_all = |ps: &[[f64; 2]]| ps.iter().map(|p| round(protocol, *p)).collect();
+    Prediction {
+        protocol,
+        model: model.to_string(),
+        window_start: w.start_frame,
+        agent: a.id,
+        observed: a
+            .observed
+            .iter()
+            .map(|p| p.map(|p| round(protocol, p)))
+            .collect(),
+        truth: a
+            .truth
+            .iter()
+            .map(|p| p.map(|p| round(protocol, p)))
+            .collect(),
+        horizons: w.horizons.clone(),
+        samples: f.samples.iter().map(|s| round_all(s)).collect(),
+        mean: round_all(&f.mean),
+        sigma: f
+            .gaussians
+            .iter()
+            .map(|g| g.sigma.map(|s| (s * 1e6).round() / 1e6))
+            .collect(),
+        rho: f
+            .gaussians
+            .iter()
+            .map(|g| (g.rho * 1e6).round() / 1e6)
+            .collect(),
+    }
+}
+
+/// The drawn paths of one agent's prediction: observed, truth, each sample, the mean.
+fn strokes(a: &rdb_eval::AgentWindow, f: &Forecast) -> Vec<Stroke> {
+    let observed: Vec<[f64; 2]> = a.observed.iter().flatten().copied().collect();
+    let truth: Vec<[f64; 2]> = a.truth.iter().flatten().copied().collect();
+    std::iter::once(Stroke::new(observed.clone(), OBSERVED, 1.0, 2.0))
+        .chain(std::iter::once(Stroke::new(truth, TRUTH, 1.0, 2.0)))
+        .chain(
+            f.samples
+                .iter()
+                .map(|s| Stroke::new(with_start(&observed, s), SAMPLE, 0.35, 1.0)),
+        )
+        .chain(std::iter::once(Stroke::new(
+            with_start(&observed, &f.mean),
+            MEAN,
+            1.0,
+            3.0,
+        )))
+        .collect()
+}
+
+/// What one window draws, gathered over its agents.
+#[derive(Default)]
+struct Drawing {
+    overlay: ImageAnnotations,
+    ground_lines: Vec<LinePrimitive>,
+    /// Truth, samples and mean (not the observed path), with their colours.
+    cloud: Vec<([f64; 2], [u8; 3])>,
+}
+
+impl Drawing {
+    fn add(&mut self, scene: &EvalScene, t: u64, strokes: &[Stroke]) {
+        for s in strokes {
+            let pixels: Vec<Point2> = s
+                .line
+                .iter()
+                .filter_map(|p| scene.to_pixel(*p))
+                .map(|(row, col)| Point2 { x: col, y: row })
+                .collect();
+            if pixels.len() > 1 {
+                self.overlay.points.push(PointsAnnotation {
+                    timestamp: Some(stamp(t)),
+                    r#type: points_annotation::Type::LineStrip as i32,
+                    points: pixels,
+                    outline_color: Some(rgba(s.colour, s.alpha)),
+                    thickness: s.thickness,
+                    ..Default::default()
+                });
+            }
+            let ground: Vec<Point3> = s
+                .line
+                .iter()
+                .filter_map(|p| scene.to_ground(*p))
+                .map(|g| Point3 {
+                    x: g[0],
+                    y: g[1],
+                    z: 0.05,
+                })
+                .collect();
+            if ground.len() > 1 {
+                self.ground_lines.push(LinePrimitive {
+                    r#type: line_primitive::Type::LineStrip as i32,
+                    pose: Some(identity()),
+                    thickness: s.thickness * 0.02,
+                    scale_invariant: false,
+                    points: ground,
+                    color: Some(rgba(s.colour, s.alpha)),
+                    ..Default::default()
+                });
+            }
+        }
+        for s in strokes.iter().skip(1) {
+            self.cloud.extend(s.line.iter().map(|p| (*p, s.colour)));
+        }
+    }
+}
+
+/// One window of one model: each agent's message, then what the window draws.
+fn write_window(
+    file: &mut McapFile,
+    scene: &EvalScene,
+    model: &str,
+    w: &Window,
+    fs: &[Forecast],
+    ch: &Channels,
+    t: u64,
+) -> Result<()> {
+    let mut drawing = Drawing::default();
+    for (a, f) in w.agents.iter().zip(fs) {
+        file.write_json(
+            ch.json,
+            t,
+            &prediction_message(scene.protocol, model, w, a, f),
+        )?;
+        drawing.add(scene, t, &strokes(a, f));
+    }
+    file.write_foxglove(ch.overlay, t, &drawing.overlay)?;
+    if let Some(world) = ch.world {
+        let update = SceneUpdate {
+            deletions: Vec::new(),
+            entities: vec![SceneEntity {
+                timestamp: Some(stamp(t)),
+                frame_id: topics::WORLD_FRAME_ID.to_string(),
+                id: format!("prediction/{model}"),
+                lines: drawing.ground_lines,
+                ..Default::default()
+            }],
+        };
+        file.write_foxglove(world, t, &update)?;
+    }
+    file.write_foxglove(ch.points, t, &point_cloud(scene, t, &drawing.cloud))?;
+    file.write_foxglove(ch.image, t, &image_cloud(scene, t, &drawing.cloud))?;
+    Ok(())
+}
+
+/// The window's own score and the running score of the log so far, at the
+/// protocol's longest horizon (none for a window that does not reach it).
+fn window_metrics(
+    protocol: Protocol,
+    model: &str,
+    w: &Window,
+    fs: &[Forecast],
+    running: &mut Accumulator,
+) -> Option<MetricsMessage> {
+    let horizon = protocol.max_horizon();
+    if !w.horizons.contains(&horizon) {
+        return None;
+    }
+    let mut one = Accumulator::default();
+    let scored = rdb_eval::window_scores(
+        protocol,
+        std::slice::from_ref(w),
+        &[fs.to_vec()],
+        horizon,
+        Pick::First,
+        spread_floor(protocol),
+    );
+    for ws in &scored {
+        one.add(protocol, ws, horizon);
+        running.add(protocol, ws, horizon);
+    }
+    let (s, r) = (one.finish()?, running.finish()?);
+    Some(metrics_message(
+        MetricsKind::Window,
+        protocol,
+        model,
+        Some(w.start_frame),
+        &s,
+        Some(&r),
+    ))
+}
+
+/// A `/metrics` message: `score`, and for a window the running score `running`.
+fn metrics_message(
+    kind: MetricsKind,
+    protocol: Protocol,
+    model: &str,
+    window_start: Option<i64>,
+    score: &Score,
+    running: Option<&Score>,
+) -> MetricsMessage {
+    let counts = running.unwrap_or(score);
+    MetricsMessage {
+        kind,
+        protocol,
+        model: model.to_string(),
+        horizon: protocol.max_horizon(),
+        window_start,
+        ade: score.ade,
+        fde: score.fde,
+        running_ade: running.map(|r| r.ade),
+        running_fde: running.map(|r| r.fde),
+        windows: counts.windows,
+        agents: counts.agents,
+    }
 }
 
 /// A predicted path drawn from the last observed position.
@@ -348,23 +437,39 @@ fn identity() -> Pose {
 /// Truth, samples and mean as coloured points: on the ground plane where the
 /// scene has one, else in image pixels (x = column, y = row).
 fn point_cloud(scene: &EvalScene, t: u64, points: &[([f64; 2], [u8; 3])]) -> PointCloud {
-    let mut data = Vec::with_capacity(points.len() * 16);
     let ground = scene.to_ground([0.5, 0.5]).is_some();
     let frame_id = if ground {
         topics::WORLD_FRAME_ID
     } else {
         topics::CAMERA_FRAME_ID
     };
-    let convert = |p| {
-        if ground {
-            scene.to_ground(p)
-        } else {
-            scene.to_pixel(p).map(|(r, c)| [c, r])
-        }
-    };
-    for (p, colour) in points {
-        let Some(g) = convert(*p) else { continue };
-        for v in [g[0] as f32, g[1] as f32, 0.0f32] {
+    let placed: Vec<([f32; 3], [u8; 3])> = points
+        .iter()
+        .filter_map(|(p, colour)| {
+            let g = if ground {
+                scene.to_ground(*p)?
+            } else {
+                let (r, c) = scene.to_pixel(*p)?;
+                [c, r]
+            };
+            Some(([g[0] as f32, g[1] as f32, 0.0], *colour))
+        })
+        .collect();
+    packed_cloud(t, frame_id, &placed)
+}
+
+/// The pinhole of the review log's camera: focal length (the image width)
+/// and principal point (the image centre), in pixels.
+fn pinhole(scene: &EvalScene) -> (f64, f64, f64) {
+    let (w, h) = (f64::from(scene.meta.width), f64::from(scene.meta.height));
+    (w, w / 2.0, h / 2.0)
+}
+
+/// A `foxglove.PointCloud` of coloured points (x, y, z as f32, RGBA bytes).
+fn packed_cloud(t: u64, frame_id: &str, points: &[([f32; 3], [u8; 3])]) -> PointCloud {
+    let mut data = Vec::with_capacity(points.len() * 16);
+    for (xyz, colour) in points {
+        for v in xyz {
             data.extend_from_slice(&v.to_le_bytes());
         }
         data.extend_from_slice(&[colour[0], colour[1], colour[2], 255]);
@@ -392,6 +497,24 @@ fn point_cloud(scene: &EvalScene, t: u64, points: &[([f64; 2], [u8; 3])]) -> Poi
         ],
         data: data.into(),
     }
+}
+
+/// Truth, samples and mean in the camera frame at unit depth, `((col - cx)
+/// / f, (row - cy) / f, 1)`, so that the pinhole of `write_calibration`
+/// projects each onto its pixel.
+fn image_cloud(scene: &EvalScene, t: u64, points: &[([f64; 2], [u8; 3])]) -> PointCloud {
+    let (f, cx, cy) = pinhole(scene);
+    let on_camera: Vec<([f32; 3], [u8; 3])> = points
+        .iter()
+        .filter_map(|(p, colour)| {
+            let (row, col) = scene.to_pixel(*p)?;
+            Some((
+                [((col - cx) / f) as f32, ((row - cy) / f) as f32, 1.0],
+                *colour,
+            ))
+        })
+        .collect();
+    packed_cloud(t, topics::CAMERA_FRAME_ID, &on_camera)
 }
 
 fn raw_image(t: u64, rgb: Vec<u8>) -> RawImage {

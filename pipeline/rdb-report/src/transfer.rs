@@ -14,13 +14,13 @@ use std::path::Path;
 use std::time::Instant;
 
 use rdb_core::{BInputs, Contract, TrainConfig};
-use rdb_eval::{Accumulator, Forecast, Protocol};
+use rdb_eval::{Accumulator, Forecast, ModelScores, Protocol};
 use rdb_models::{AgentLstm, MdnRnn};
 use rdb_models::{FoldContract, TrainedFold};
 use serde::{Deserialize, Serialize};
 
 use crate::predict::Predictor;
-use crate::results::{ModelScores, load_json_dir, write_text};
+use crate::results::{load_json_dir, write_text};
 use crate::scene::EvalScene;
 use crate::{Error, ReportPaths, Reporter, Result};
 
@@ -373,10 +373,7 @@ pub fn transfer(
                     crate::spread_floor(protocol),
                 );
                 if let Some(s) = acc.finish() {
-                    metrics
-                        .entry(variant.clone())
-                        .or_default()
-                        .insert(h.to_string(), s);
+                    metrics.entry(variant.clone()).or_default().insert(h, s);
                 }
             }
         }

@@ -115,23 +115,17 @@ impl ReportCommand {
             let bars = StageBars::default();
             let r = rdb_report::report_fold(fold, &config, &paths, &bars)?;
             for (protocol, models) in &r.metrics {
-                // The longest horizon the protocol scores.
-                let Some(h) = models
-                    .get("const_vel")
-                    .and_then(|m| m.keys().max_by_key(|h| h.parse::<usize>().unwrap_or(0)))
-                else {
-                    continue;
-                };
+                let h = protocol.max_horizon();
                 let cell = |model: &str| {
                     models
                         .get(model)
-                        .and_then(|m| m.get(h))
+                        .and_then(|m| m.get(&h))
                         .map_or("-".to_string(), |s| format!("{:.3}/{:.3}", s.ade, s.fde))
                 };
                 rows.push(vec![
                     fold.clone(),
-                    protocol.clone(),
-                    h.clone(),
+                    protocol.to_string(),
+                    h.to_string(),
                     cell("rdb"),
                     cell("rdb@mean"),
                     cell(&best),

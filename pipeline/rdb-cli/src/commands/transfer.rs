@@ -90,13 +90,12 @@ impl TransferCommand {
             }
             let r = rdb_report::transfer(source, target, &rows, &paths, &bars)
                 .with_context(|| format!("transfer from {} to {}", source.name, target.name))?;
-            let h = r.horizon().to_string();
-            let h = h.as_str();
+            let h = r.horizon();
             for row in TRANSFER_ROWS.iter().filter(|x| r.metrics.contains_key(**x)) {
                 let cell = |name: &str| {
                     r.metrics
                         .get(name)
-                        .and_then(|m| m.get(h))
+                        .and_then(|m| m.get(&h))
                         .map_or("-".to_string(), |s| format!("{:.3}/{:.3}", s.ade, s.fde))
                 };
                 table.push(vec![
