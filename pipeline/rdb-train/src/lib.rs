@@ -19,7 +19,7 @@ use burn::prelude::*;
 use rdb_core::fold::{Contract, FOLD_FILE_VERSION, FoldFile, Role, StageEntry, TableHashes};
 use rdb_core::{BInputs, SceneTables, TrainConfig};
 use rdb_models::feed::{b_config, d_config, r_config, seed_init};
-use rdb_models::{AgentLstm, TrainedFold, encode_all};
+use rdb_models::{AgentLstm, InfoVae, MdnRnn, TrainedFold, encode_all};
 
 pub use cache::{Outcome, StageReport};
 
@@ -204,346 +204,25 @@ fn train(
     with_b: bool,
     reporter: &dyn Reporter,
 ) -> Result<FoldReport> {
-    if !config.scenes.iter().any(|s| s == fold) {
-        return Err(Error::Config(format!(
-            "fold {fold:?} is not one of the scenes {:?}",
-            config.scenes
-        )));
-    }
-    let forced = |s: Stage| force.is_some_and(|f| s >= f);
-    // The training scenes, then the test scene: D may read all of them.
-    let mut scenes: Vec<SceneTables> = config
-        .scenes
-        .iter()
-        .filter(|s| *s != fold)
-        .map(|s| SceneTables::load(&paths.tables, s))
-        .collect::<Result<_, _>>()?;
-    scenes.push(SceneTables::load(&paths.tables, fold)?);
-    let (train, test) = (&scenes[..scenes.len() - 1], &scenes[scenes.len() - 1]);
-    let plain = rdb_models::cpu_device();
-    let device = plain.clone().autodiff();
-    let stage = |s: Stage, key: &cache::StageKey, epochs: usize, batches: usize| {
-        let hash = key.hash();
-        cache::Stage {
-            name: s.name(),
-            dir: cache::Stage::dir_for(&paths.checkpoints, fold, s.name(), &hash),
-            key: hash,
-            epochs,
-            batches,
-            config_toml: format!(
-                "# stage {} of fold {fold}, keyed on {}\n# whole run config\n{}",
-                s.name(),
-                key.canonical(),
-                config.to_toml()
-            ),
-            reporter,
-        }
-    };
+    let run = FoldRun::new(fold, config, paths, force, reporter)?;
     let mut reports = Vec::new();
-
-    // R on the training scenes' frames.
-    let train_images: Vec<&[u8]> = train
-        .iter()
-        .flat_map(|s| s.images.iter().map(Vec::as_slice))
-        .collect();
-    let hashes: Vec<&str> = train.iter().map(|s| s.frames_sha256.as_str()).collect();
-    let r_key = Stage::R.key(
-        config.seed,
-        serde_json::json!({ "r": config.r }),
-        &[],
-        &hashes,
-    );
-    let r_stage = stage(
-        Stage::R,
-        &r_key,
-        config.r.optim.epochs,
-        stages::batches(train_images.len(), config.r.optim.batch),
-    );
-    let r_key = r_stage.key.clone();
-    seed_init(&device, config.seed, Stage::R.name());
-    let r_init = r_config(config).init(&device);
-    let (r, report) = stages::fit_r(
-        &stages::Run {
-            stage: &r_stage,
-            force: forced(Stage::R),
-            device: &device,
-            seed: config.seed,
-        },
-        &config.r.optim,
-        r_init,
-        &train_images,
-    )?;
-    reports.push((Role::R, json(&r_config(config)), report));
-
-    // R adapted to the test scene: images only, never positions.
-    let adapt_n = ((test.len() as f64) * config.adapt_fraction).round() as usize;
-    let adapt_images: Vec<&[u8]> = test.images[..adapt_n].iter().map(Vec::as_slice).collect();
-    let adapt_stage = stage(
-        Stage::RAdapt,
-        &Stage::RAdapt.key(
-            config.seed,
-            serde_json::json!({
-                "adapt": config.adapt,
-                "adapt_fraction": config.adapt_fraction,
-            }),
-            &[&r_key],
-            &[&test.frames_sha256],
-        ),
-        config.adapt.epochs,
-        stages::batches(adapt_n, config.adapt.batch),
-    );
-    let adapt_key = adapt_stage.key.clone();
-    let (r_adapted, report) = stages::fit_r(
-        &stages::Run {
-            stage: &adapt_stage,
-            force: forced(Stage::RAdapt),
-            device: &device,
-            seed: config.seed,
-        },
-        &config.adapt,
-        r.clone(),
-        &adapt_images,
-    )?;
-    reports.push((Role::RAdapted, json(&r_config(config)), report));
-    let r_adapted = r_adapted.valid();
-
-    // D on the training scenes: R's latents and every agent's position;
-    // with `d_test_frames`, also the test scene's adaptation frames as the
-    // adapted R encodes them (a D_unsup: no positions).
-    // Latents and B's windows are only computed for a stage that will train.
-    let agent_hashes: Vec<&str> = train.iter().map(|s| s.agents_sha256.as_str()).collect();
-    let mut d_upstream = vec![r_key.as_str()];
-    let mut d_tables = agent_hashes.clone();
-    if config.d_test_frames {
-        d_upstream.push(adapt_key.as_str());
-        d_tables.push(test.frames_sha256.as_str());
-    }
-    let d_key = Stage::D.key(
-        config.seed,
-        serde_json::json!({
-            "d": config.d,
-            "seq_len": config.seq_len,
-            "max_agents": config.max_agents,
-            "test_frames": config.d_test_frames,
-            // The test frames D trains on, when it does.
-            "adapt_fraction": config.d_test_frames.then_some(config.adapt_fraction),
-        }),
-        &d_upstream,
-        &d_tables,
-    );
-    let d_scenes = if config.d_test_frames {
-        &scenes[..]
-    } else {
-        train
-    };
-    let len = config.seq_len + 1;
-    let mut d_windows = data::windows(train, len);
-    if config.d_test_frames {
-        d_windows.extend(data::windows_in(train.len(), adapt_n, len));
-    }
-    let d_stage = stage(
-        Stage::D,
-        &d_key,
-        config.d.optim.epochs,
-        stages::batches(d_windows.len(), config.d.optim.batch),
-    );
-    let d_key = d_stage.key.clone();
-    // B on the training scenes with D frozen: the configured inputs, then
-    // each ablation variant as its own cached stage.
-    let mut variants = if with_b {
-        vec![config.b.parsed_inputs()?]
+    let r = run.r(&mut reports)?;
+    let r_adapted = run.r_adapt(&r, &mut reports)?;
+    let d_plan = run.d_plan(&r.key, &r_adapted.key);
+    let b_plans = if with_b {
+        run.b_plans(&r.key, &d_plan.stage.key)?
     } else {
         Vec::new()
     };
-    for a in config.ablations.iter().filter(|_| with_b) {
-        let v = BInputs::parse(a)?;
-        if !variants.contains(&v) {
-            variants.push(v);
-        }
-    }
-    let b_stages: Vec<cache::Stage> = variants
-        .iter()
-        .enumerate()
-        .map(|(i, v)| {
-            let key = Stage::B.key(
-                config.seed,
-                serde_json::json!({ "b": config.b.for_inputs(*v) }),
-                &[&r_key, &d_key],
-                &agent_hashes,
-            );
-            let mut st = stage(Stage::B, &key, config.b.optim.epochs, 0);
-            st.name = b_stage_name(i, *v);
-            st.dir = cache::Stage::dir_for(&paths.checkpoints, fold, st.name, &st.key);
-            st
-        })
-        .collect();
-    let need_latents = !cache::will_reuse(&d_stage, forced(Stage::D))
-        || b_stages
-            .iter()
-            .any(|st| !cache::will_reuse(st, forced(Stage::B)));
-    let r_valid = r.valid();
-    let mut latents: Vec<Vec<Vec<f32>>> = if need_latents {
-        train
-            .iter()
-            .map(|s| encode_all(&r_valid, &s.images, &plain))
-            .collect::<Result<_, _>>()?
-    } else {
-        Vec::new()
-    };
-    if config.d_test_frames && !cache::will_reuse(&d_stage, forced(Stage::D)) {
-        latents.push(encode_all(&r_adapted, &test.images[..adapt_n], &plain)?);
-    }
-    let d_data = stages::DData {
-        scenes: d_scenes,
-        latents: &latents,
-        seq_len: config.seq_len,
-        max_agents: config.max_agents,
-        noise: config.d.noise(),
-    };
-    // B never reads the test scene: its windows hold positions.
-    let b_data = stages::DData {
-        scenes: train,
-        latents: &latents[..latents.len().min(train.len())],
-        seq_len: config.b.seq_len,
-        ..d_data
-    };
-    let d_optim = AdamConfig::new()
-        .with_grad_clipping(Some(GradientClippingConfig::Value(config.d.clip as f32)));
-    seed_init(&device, config.seed, Stage::D.name());
-    let d_init = d_config(config).init(&device);
-    let (d, report) = stages::fit_d(
-        &stages::Run {
-            stage: &d_stage,
-            force: forced(Stage::D),
-            device: &device,
-            seed: config.seed,
-        },
-        &config.d.optim,
-        d_optim.clone(),
-        d_init,
-        &d_data,
-        &d_windows,
-    )?;
-    reports.push((Role::D, json(&d_config(config)), report));
-
-    let d_valid = d.valid();
-    // One set of windows for every B that trains: D runs over them once.
-    let to_train: Vec<BInputs> = variants
-        .iter()
-        .zip(&b_stages)
-        .filter(|(_, st)| !cache::will_reuse(st, forced(Stage::B)))
-        .map(|(v, _)| *v)
-        .collect();
-    let b_windows = if to_train.is_empty() {
-        Vec::new()
-    } else {
-        // D_unsup's noise for B's windows is drawn from the run's seed too.
-        seed_init(&plain, config.seed, "b/windows");
-        let hidden = to_train.iter().any(|v| v.hidden);
-        stages::b_windows(&b_data, &d_valid, hidden, &plain)?
-    };
-    let b_trained_windows = b_windows.iter().filter(|w| w.has_agents()).count();
-    let b_jobs: Vec<(BInputs, cache::Stage, AgentLstm)> = variants
-        .into_iter()
-        .zip(b_stages)
-        .map(|(inputs, mut b_stage)| {
-            b_stage.batches = stages::batches(b_trained_windows, config.b.optim.batch);
-            seed_init(&device, config.seed, Stage::B.name());
-            (inputs, b_stage, b_config(config, inputs).init(&device))
-        })
-        .collect();
-    // The B stages are independent given D, and one B's products are too
-    // small to keep both cores busy, so two train side by side. Their
-    // weights are drawn from the backend's one generator at their first
-    // forward pass, which `stages::epoch` keeps to one stage at a time;
-    // `b.scene_dropout` draws at every pass, so then they take turns.
-    let side_by_side = if config.b.scene_dropout > 0.0 { 1 } else { 2 };
-    let b_trained = stages::run_longest_first(
-        b_jobs,
-        side_by_side,
-        |(inputs, _, _)| (inputs.hidden, inputs.latent),
-        |(inputs, b_stage, b_init)| {
-            let b_optim = AdamConfig::new()
-                .with_grad_clipping(Some(GradientClippingConfig::Norm(config.b.clip as f32)));
-            stages::fit_b(
-                &stages::Run {
-                    stage: &b_stage,
-                    force: forced(Stage::B),
-                    device: &device,
-                    seed: config.seed,
-                },
-                &config.b,
-                b_optim,
-                b_init,
-                &b_windows,
-                inputs,
-            )
-            .map(|(b, report)| (inputs, b.valid(), report))
-        },
-    );
-    let mut bs = Vec::new();
-    for trained in b_trained {
-        let (inputs, b, report) = trained?;
-        reports.push((Role::B { inputs }, json(&b_config(config, inputs)), report));
-        bs.push((inputs, b));
-    }
-
-    // D adapted to the test scene: its frames as the adapted R encodes them
-    // and noise in place of positions (images only, as R's adaptation), so
-    // that h_t carries the test scene's own dynamics. B keeps the D it
-    // trained with; the transfer rows take D from their own stages.
-    let d = if with_b && config.d_adapt.epochs > 0 {
-        let windows = data::windows_in(0, adapt_n, len);
-        let key = Stage::DAdapt.key(
-            config.seed,
-            serde_json::json!({
-                "d_adapt": config.d_adapt,
-                "seq_len": config.seq_len,
-                "max_agents": config.max_agents,
-                "adapt_fraction": config.adapt_fraction,
-            }),
-            &[&d_key, &adapt_key],
-            &[&test.frames_sha256],
-        );
-        let st = stage(
-            Stage::DAdapt,
-            &key,
-            config.d_adapt.epochs,
-            stages::batches(windows.len(), config.d_adapt.batch),
-        );
-        let test_latents = if cache::will_reuse(&st, forced(Stage::DAdapt)) {
-            Vec::new()
-        } else if latents.len() > train.len() {
-            // D trained on these frames too (`d_test_frames`): encoded already.
-            latents.split_off(train.len())
-        } else {
-            vec![encode_all(&r_adapted, &test.images[..adapt_n], &plain)?]
-        };
-        let (adapted, report) = stages::fit_d(
-            &stages::Run {
-                stage: &st,
-                force: forced(Stage::DAdapt),
-                device: &device,
-                seed: config.seed,
-            },
-            &config.d_adapt,
-            d_optim,
-            d,
-            &stages::DData {
-                scenes: std::slice::from_ref(test),
-                latents: &test_latents,
-                seq_len: config.seq_len,
-                max_agents: config.max_agents,
-                noise: true,
-            },
-            &windows,
-        )?;
-        reports.push((Role::DAdapted, json(&d_config(config)), report));
-        adapted.valid()
+    let mut latents = run.latents(&r.module, &r_adapted.module, &d_plan, &b_plans)?;
+    let d = run.d(&d_plan, &latents, &mut reports)?;
+    let d_valid = d.module.valid();
+    let bs = run.bs(b_plans, &d_valid, &latents, &mut reports)?;
+    let d_final = if with_b && config.d_adapt.epochs > 0 {
+        run.d_adapt(d, &r_adapted, &mut latents, &mut reports)?
     } else {
         d_valid
     };
-
     let contract = if with_b {
         Contract::Fold
     } else {
@@ -555,19 +234,456 @@ fn train(
         &contract.path(&paths.checkpoints, fold),
         fold,
         config,
-        &scenes,
+        &run.scenes,
         &reports,
     )?;
     Ok(FoldReport {
         fold: fold.to_string(),
         stages: reports.into_iter().map(|(_, _, r)| r).collect(),
         models: TrainedFold {
-            r: r_adapted,
-            d,
+            r: r_adapted.module,
+            d: d_final,
             d_noise: config.d.noise(),
             b: bs,
         },
     })
+}
+
+/// One fold's training in progress: what every stage reads. Each stage is
+/// one method that keys its cached step and runs it (the cache trains,
+/// resumes or reuses it); [`train`] calls them in order.
+struct FoldRun<'a> {
+    fold: &'a str,
+    config: &'a TrainConfig,
+    paths: &'a TrainPaths,
+    force: Option<Stage>,
+    reporter: &'a dyn Reporter,
+    /// The training scenes, then the test scene: D may read all of them.
+    scenes: Vec<SceneTables>,
+    /// The CPU device, and the same with autodiff for the stages that train.
+    plain: Device,
+    device: Device,
+}
+
+/// A module with its stage's key, which downstream stages key on.
+struct Keyed<M> {
+    module: M,
+    key: String,
+}
+
+/// A finished stage as the contract records it: role, module config, report.
+type Reported = (Role, serde_json::Value, StageReport);
+
+/// D's stage and the windows it trains on.
+struct DPlan<'a> {
+    stage: cache::Stage<'a>,
+    windows: Vec<data::Window>,
+}
+
+/// One B to train: its inputs and its stage.
+struct BPlan<'a> {
+    inputs: BInputs,
+    stage: cache::Stage<'a>,
+}
+
+impl<'a> FoldRun<'a> {
+    fn new(
+        fold: &'a str,
+        config: &'a TrainConfig,
+        paths: &'a TrainPaths,
+        force: Option<Stage>,
+        reporter: &'a dyn Reporter,
+    ) -> Result<Self> {
+        if !config.scenes.iter().any(|s| s == fold) {
+            return Err(Error::Config(format!(
+                "fold {fold:?} is not one of the scenes {:?}",
+                config.scenes
+            )));
+        }
+        let mut scenes: Vec<SceneTables> = config
+            .scenes
+            .iter()
+            .filter(|s| *s != fold)
+            .map(|s| SceneTables::load(&paths.tables, s))
+            .collect::<Result<_, _>>()?;
+        scenes.push(SceneTables::load(&paths.tables, fold)?);
+        let plain = rdb_models::cpu_device();
+        let device = plain.clone().autodiff();
+        Ok(Self {
+            fold,
+            config,
+            paths,
+            force,
+            reporter,
+            scenes,
+            plain,
+            device,
+        })
+    }
+
+    fn train_scenes(&self) -> &[SceneTables] {
+        &self.scenes[..self.scenes.len() - 1]
+    }
+
+    fn test(&self) -> &SceneTables {
+        &self.scenes[self.scenes.len() - 1]
+    }
+
+    /// Frames of the test scene that adaptation may read (the first ones).
+    fn adapt_n(&self) -> usize {
+        ((self.test().len() as f64) * self.config.adapt_fraction).round() as usize
+    }
+
+    fn forced(&self, s: Stage) -> bool {
+        self.force.is_some_and(|f| s >= f)
+    }
+
+    /// The cached step named `name` (its folder's prefix) under `key`.
+    fn stage(
+        &self,
+        name: &'static str,
+        key: &cache::StageKey,
+        epochs: usize,
+        batches: usize,
+    ) -> cache::Stage<'a> {
+        let hash = key.hash();
+        cache::Stage {
+            name,
+            dir: cache::Stage::dir_for(&self.paths.checkpoints, self.fold, name, &hash),
+            key: hash,
+            epochs,
+            batches,
+            config_toml: format!(
+                "# stage {name} of fold {}, keyed on {}\n# whole run config\n{}",
+                self.fold,
+                key.canonical(),
+                self.config.to_toml()
+            ),
+            reporter: self.reporter,
+        }
+    }
+
+    /// How a stage of kind `s` runs: forced or not, on the autodiff device.
+    fn run<'s>(&'s self, stage: &'s cache::Stage<'s>, s: Stage) -> stages::Run<'s> {
+        stages::Run {
+            stage,
+            force: self.forced(s),
+            device: &self.device,
+            seed: self.config.seed,
+        }
+    }
+
+    fn will_reuse(&self, stage: &cache::Stage, s: Stage) -> bool {
+        cache::will_reuse(stage, self.forced(s))
+    }
+
+    /// R on the training scenes' frames.
+    fn r(&self, reports: &mut Vec<Reported>) -> Result<Keyed<InfoVae>> {
+        let config = self.config;
+        let train = self.train_scenes();
+        let images: Vec<&[u8]> = train
+            .iter()
+            .flat_map(|s| s.images.iter().map(Vec::as_slice))
+            .collect();
+        let hashes: Vec<&str> = train.iter().map(|s| s.frames_sha256.as_str()).collect();
+        let settings = serde_json::json!({ "r": config.r });
+        let key = Stage::R.key(config.seed, settings, &[], &hashes);
+        let batches = stages::batches(images.len(), config.r.optim.batch);
+        let st = self.stage(Stage::R.name(), &key, config.r.optim.epochs, batches);
+        seed_init(&self.device, config.seed, Stage::R.name());
+        let init = r_config(config).init(&self.device);
+        let (r, report) = stages::fit_r(&self.run(&st, Stage::R), &config.r.optim, init, &images)?;
+        reports.push((Role::R, json(&r_config(config)), report));
+        Ok(Keyed {
+            module: r,
+            key: st.key,
+        })
+    }
+
+    /// R adapted to the test scene: images only, never positions.
+    fn r_adapt(&self, r: &Keyed<InfoVae>, reports: &mut Vec<Reported>) -> Result<Keyed<InfoVae>> {
+        let config = self.config;
+        let n = self.adapt_n();
+        let images: Vec<&[u8]> = self.test().images[..n].iter().map(Vec::as_slice).collect();
+        let settings = serde_json::json!({
+            "adapt": config.adapt,
+            "adapt_fraction": config.adapt_fraction,
+        });
+        let test_frames = [self.test().frames_sha256.as_str()];
+        let key = Stage::RAdapt.key(config.seed, settings, &[&r.key], &test_frames);
+        let batches = stages::batches(n, config.adapt.batch);
+        let name = Stage::RAdapt.name();
+        let st = self.stage(name, &key, config.adapt.epochs, batches);
+        let run = self.run(&st, Stage::RAdapt);
+        let (adapted, report) = stages::fit_r(&run, &config.adapt, r.module.clone(), &images)?;
+        reports.push((Role::RAdapted, json(&r_config(config)), report));
+        Ok(Keyed {
+            module: adapted.valid(),
+            key: st.key,
+        })
+    }
+
+    /// D's stage: on the training scenes, R's latents and every agent's
+    /// position; with `d_test_frames`, also the test scene's adaptation
+    /// frames as the adapted R encodes them (a D_unsup: no positions).
+    fn d_plan(&self, r_key: &str, adapt_key: &str) -> DPlan<'a> {
+        let config = self.config;
+        let train = self.train_scenes();
+        let mut upstream = vec![r_key];
+        let mut tables: Vec<&str> = train.iter().map(|s| s.agents_sha256.as_str()).collect();
+        if config.d_test_frames {
+            upstream.push(adapt_key);
+            tables.push(self.test().frames_sha256.as_str());
+        }
+        let settings = serde_json::json!({
+            "d": config.d,
+            "seq_len": config.seq_len,
+            "max_agents": config.max_agents,
+            "test_frames": config.d_test_frames,
+            // The test frames D trains on, when it does.
+            "adapt_fraction": config.d_test_frames.then_some(config.adapt_fraction),
+        });
+        let key = Stage::D.key(config.seed, settings, &upstream, &tables);
+        let len = config.seq_len + 1;
+        let mut windows = data::windows(train, len);
+        if config.d_test_frames {
+            windows.extend(data::windows_in(train.len(), self.adapt_n(), len));
+        }
+        let batches = stages::batches(windows.len(), config.d.optim.batch);
+        let stage = self.stage(Stage::D.name(), &key, config.d.optim.epochs, batches);
+        DPlan { stage, windows }
+    }
+
+    /// B's stages, on the training scenes with D frozen: the configured
+    /// inputs, then each ablation variant as its own cached stage.
+    fn b_plans(&self, r_key: &str, d_key: &str) -> Result<Vec<BPlan<'a>>> {
+        let config = self.config;
+        let mut variants = vec![config.b.parsed_inputs()?];
+        for a in &config.ablations {
+            let v = BInputs::parse(a)?;
+            if !variants.contains(&v) {
+                variants.push(v);
+            }
+        }
+        let agents: Vec<&str> = self
+            .train_scenes()
+            .iter()
+            .map(|s| s.agents_sha256.as_str())
+            .collect();
+        Ok(variants
+            .into_iter()
+            .enumerate()
+            .map(|(i, inputs)| {
+                let settings = serde_json::json!({ "b": config.b.for_inputs(inputs) });
+                let key = Stage::B.key(config.seed, settings, &[r_key, d_key], &agents);
+                let name = b_stage_name(i, inputs);
+                // Batches are known once B's windows are: see `bs`.
+                let stage = self.stage(name, &key, config.b.optim.epochs, 0);
+                BPlan { inputs, stage }
+            })
+            .collect())
+    }
+
+    /// R's latents of the training scenes (and, for a D that trains on them,
+    /// of the test scene's adaptation frames), where a stage will train.
+    fn latents(
+        &self,
+        r: &InfoVae,
+        r_adapted: &InfoVae,
+        d: &DPlan,
+        bs: &[BPlan],
+    ) -> Result<Vec<Vec<Vec<f32>>>> {
+        let d_trains = !self.will_reuse(&d.stage, Stage::D);
+        let b_trains = bs.iter().any(|b| !self.will_reuse(&b.stage, Stage::B));
+        let mut latents = Vec::new();
+        if d_trains || b_trains {
+            let r = r.valid();
+            for s in self.train_scenes() {
+                latents.push(encode_all(&r, &s.images, &self.plain)?);
+            }
+        }
+        if self.config.d_test_frames && d_trains {
+            let frames = &self.test().images[..self.adapt_n()];
+            latents.push(encode_all(r_adapted, frames, &self.plain)?);
+        }
+        Ok(latents)
+    }
+
+    /// What D (or B's windows) read: `scenes` with their latents.
+    fn d_data<'d>(
+        &self,
+        scenes: &'d [SceneTables],
+        latents: &'d [Vec<Vec<f32>>],
+        seq_len: usize,
+    ) -> stages::DData<'d> {
+        stages::DData {
+            scenes,
+            latents,
+            seq_len,
+            max_agents: self.config.max_agents,
+            noise: self.config.d.noise(),
+        }
+    }
+
+    fn d_optimizer(&self) -> AdamConfig {
+        let clip = GradientClippingConfig::Value(self.config.d.clip as f32);
+        AdamConfig::new().with_grad_clipping(Some(clip))
+    }
+
+    /// D, on the plan's windows.
+    fn d(
+        &self,
+        plan: &DPlan,
+        latents: &[Vec<Vec<f32>>],
+        reports: &mut Vec<Reported>,
+    ) -> Result<Keyed<MdnRnn>> {
+        let config = self.config;
+        let scenes = if config.d_test_frames {
+            &self.scenes[..]
+        } else {
+            self.train_scenes()
+        };
+        seed_init(&self.device, config.seed, Stage::D.name());
+        let init = d_config(config).init(&self.device);
+        let (d, report) = stages::fit_d(
+            &self.run(&plan.stage, Stage::D),
+            &config.d.optim,
+            self.d_optimizer(),
+            init,
+            &self.d_data(scenes, latents, config.seq_len),
+            &plan.windows,
+        )?;
+        reports.push((Role::D, json(&d_config(config)), report));
+        Ok(Keyed {
+            module: d,
+            key: plan.stage.key.clone(),
+        })
+    }
+
+    /// Every B, with D frozen. One set of windows serves every B that
+    /// trains: D runs over them once. B never reads the test scene: its
+    /// windows hold positions.
+    fn bs(
+        &self,
+        plans: Vec<BPlan>,
+        d: &MdnRnn,
+        latents: &[Vec<Vec<f32>>],
+        reports: &mut Vec<Reported>,
+    ) -> Result<Vec<(BInputs, AgentLstm)>> {
+        let config = self.config;
+        let train = self.train_scenes();
+        let to_train: Vec<BInputs> = plans
+            .iter()
+            .filter(|p| !self.will_reuse(&p.stage, Stage::B))
+            .map(|p| p.inputs)
+            .collect();
+        let windows = if to_train.is_empty() {
+            Vec::new()
+        } else {
+            // D_unsup's noise for B's windows is drawn from the run's seed too.
+            seed_init(&self.plain, config.seed, "b/windows");
+            let hidden = to_train.iter().any(|v| v.hidden);
+            let latents = &latents[..latents.len().min(train.len())];
+            let data = self.d_data(train, latents, config.b.seq_len);
+            stages::b_windows(&data, d, hidden, &self.plain)?
+        };
+        let trained_windows = windows.iter().filter(|w| w.has_agents()).count();
+        let jobs: Vec<(BPlan, AgentLstm)> = plans
+            .into_iter()
+            .map(|mut p| {
+                p.stage.batches = stages::batches(trained_windows, config.b.optim.batch);
+                seed_init(&self.device, config.seed, Stage::B.name());
+                let init = b_config(config, p.inputs).init(&self.device);
+                (p, init)
+            })
+            .collect();
+        // The B stages are independent given D, and one B's products are too
+        // small to keep both cores busy, so two train side by side. Their
+        // weights are drawn from the backend's one generator at their first
+        // forward pass, which `stages::epoch` keeps to one stage at a time;
+        // `b.scene_dropout` draws at every pass, so then they take turns.
+        let side_by_side = if config.b.scene_dropout > 0.0 { 1 } else { 2 };
+        let trained = stages::run_longest_first(
+            jobs,
+            side_by_side,
+            |(p, _)| (p.inputs.hidden, p.inputs.latent),
+            |(p, init)| {
+                let clip = GradientClippingConfig::Norm(config.b.clip as f32);
+                let optimizer = AdamConfig::new().with_grad_clipping(Some(clip));
+                let run = self.run(&p.stage, Stage::B);
+                stages::fit_b(&run, &config.b, optimizer, init, &windows, p.inputs)
+                    .map(|(b, report)| (p.inputs, b.valid(), report))
+            },
+        );
+        let mut bs = Vec::new();
+        for t in trained {
+            let (inputs, b, report) = t?;
+            reports.push((Role::B { inputs }, json(&b_config(config, inputs)), report));
+            bs.push((inputs, b));
+        }
+        Ok(bs)
+    }
+
+    /// D adapted to the test scene: its frames as the adapted R encodes them
+    /// and noise in place of positions (images only, as R's adaptation), so
+    /// that h_t carries the test scene's own dynamics. B keeps the D it
+    /// trained with; the transfer rows take D from their own stages.
+    fn d_adapt(
+        &self,
+        d: Keyed<MdnRnn>,
+        r_adapted: &Keyed<InfoVae>,
+        latents: &mut Vec<Vec<Vec<f32>>>,
+        reports: &mut Vec<Reported>,
+    ) -> Result<MdnRnn> {
+        let config = self.config;
+        let n = self.adapt_n();
+        let windows = data::windows_in(0, n, config.seq_len + 1);
+        let settings = serde_json::json!({
+            "d_adapt": config.d_adapt,
+            "seq_len": config.seq_len,
+            "max_agents": config.max_agents,
+            "adapt_fraction": config.adapt_fraction,
+        });
+        let test_frames = [self.test().frames_sha256.as_str()];
+        let key = Stage::DAdapt.key(
+            config.seed,
+            settings,
+            &[&d.key, &r_adapted.key],
+            &test_frames,
+        );
+        let batches = stages::batches(windows.len(), config.d_adapt.batch);
+        let name = Stage::DAdapt.name();
+        let st = self.stage(name, &key, config.d_adapt.epochs, batches);
+        let train_len = self.train_scenes().len();
+        let test_latents = if self.will_reuse(&st, Stage::DAdapt) {
+            Vec::new()
+        } else if latents.len() > train_len {
+            // D trained on these frames too (`d_test_frames`): encoded already.
+            latents.split_off(train_len)
+        } else {
+            let frames = &self.test().images[..n];
+            vec![encode_all(&r_adapted.module, frames, &self.plain)?]
+        };
+        let data = stages::DData {
+            noise: true,
+            ..self.d_data(
+                std::slice::from_ref(self.test()),
+                &test_latents,
+                config.seq_len,
+            )
+        };
+        let run = self.run(&st, Stage::DAdapt);
+        let (adapted, report) = stages::fit_d(
+            &run,
+            &config.d_adapt,
+            self.d_optimizer(),
+            d.module,
+            &data,
+            &windows,
+        )?;
+        reports.push((Role::DAdapted, json(&d_config(config)), report));
+        Ok(adapted.valid())
+    }
 }
 
 /// A module's Burn `Config` as the JSON the contract keeps.
