@@ -124,6 +124,18 @@ pub fn write_documents(out: &Path) -> Result<()> {
     Ok(())
 }
 
+/// What every section of the folds' part of the report reads.
+struct FoldDoc<'a> {
+    out: &'a Path,
+    folds: &'a [FoldResults],
+    m: &'a Metrics,
+    /// The paper's scenes present, then `average`.
+    scenes: Vec<&'a str>,
+    samples: usize,
+    /// The best-of-K suffix, `@best<samples>`.
+    best: String,
+}
+
 /// The sections built from the folds' results: goals, Tables I and II, the
 /// benchmark, calibration, the robot task, temperature, figures, speed.
 fn fold_sections(
@@ -165,7 +177,31 @@ fn fold_sections(
         Block::Code(format!("rdb report --fold {}", fold_names.join(","))),
     ]);
 
-    // The goals of the issue, measured.
+    let c = FoldDoc {
+        out,
+        folds,
+        m,
+        scenes,
+        samples,
+        best,
+    };
+    goals(doc, &c);
+    table_i(doc, &c);
+    table_ii(doc, &c);
+    benchmark(doc, &c);
+    calibration(doc, &c);
+    robot(doc, &c);
+    temperature_section(doc, &c);
+    figures(doc, &c);
+    speed(doc, &c);
+    Ok(())
+}
+
+/// The issue's goals, each measured.
+fn goals(doc: &mut Vec<Block>, c: &FoldDoc) {
+    let m = c.m;
+    let samples = c.samples;
+    let best = c.best.as_str();
     let mut goals = Vec::new();
     for (h, variant, what) in [
         (8, "rdb", "one rollout"),
@@ -238,8 +274,14 @@ fn fold_sections(
         .to_vec(),
         goals,
     ));
+}
 
-    // Table I.
+/// Table I: RDB and B-LSTM on the paper protocol, beside the paper.
+fn table_i(doc: &mut Vec<Block>, c: &FoldDoc) {
+    let m = c.m;
+    let scenes = &c.scenes[..];
+    let samples = c.samples;
+    let best = c.best.as_str();
     doc.push(Block::Heading(
         2,
         "Table I: paper protocol (normalised pixels, observe 4)".to_string(),
@@ -282,8 +324,11 @@ fn fold_sections(
             .collect();
         doc.push(Block::Table(header, rows));
     }
+}
 
-    // Table II: the ablation.
+/// Table II: the ablation of B's scene inputs.
+fn table_ii(doc: &mut Vec<Block>, c: &FoldDoc) {
+    let m = c.m;
     doc.push(Block::Heading(
         2,
         "Table II: what each input of B adds (paper protocol)".to_string(),
@@ -323,8 +368,15 @@ fn fold_sections(
         .to_vec(),
         rows,
     ));
+}
 
-    // The benchmark.
+/// The benchmark protocol beside published constant velocity and methods.
+fn benchmark(doc: &mut Vec<Block>, c: &FoldDoc) {
+    let folds = c.folds;
+    let m = c.m;
+    let scenes = &c.scenes[..];
+    let samples = c.samples;
+    let best = c.best.as_str();
     doc.push(Block::Heading(
         2,
         "Benchmark protocol (meters, observe 8, predict 12)".to_string(),
@@ -397,8 +449,13 @@ fn fold_sections(
             .to_vec(),
         counts,
     ));
+}
 
-    // Calibration.
+/// Calibration of the predicted Gaussians.
+fn calibration(doc: &mut Vec<Block>, c: &FoldDoc) {
+    let m = c.m;
+    let samples = c.samples;
+    let best = c.best.as_str();
     doc.push(Block::Heading(
         2,
         "Calibration (average over the folds present: 12 steps, robot 32)".to_string(),
@@ -440,8 +497,13 @@ fn fold_sections(
         .to_vec(),
         rows,
     ));
+}
 
-    // The robot task.
+/// The robot task, where its fold is present.
+fn robot(doc: &mut Vec<Block>, c: &FoldDoc) {
+    let m = c.m;
+    let samples = c.samples;
+    let best = c.best.as_str();
     if let Some(robot) = m.protocols.get(&Protocol::Robot) {
         doc.push(Block::Heading(
             2,
@@ -484,8 +546,12 @@ fn fold_sections(
         .collect();
         doc.push(Block::Table(header, rows));
     }
+}
 
-    // Temperature.
+/// ADE / FDE against D's temperature.
+fn temperature_section(doc: &mut Vec<Block>, c: &FoldDoc) {
+    let folds = c.folds;
+    let samples = c.samples;
     doc.push(Block::Heading(
         2,
         "ADE / FDE against D's temperature".to_string(),
@@ -520,8 +586,12 @@ fn fold_sections(
         "figures/temperature.png".to_string(),
         "ADE against temperature".to_string(),
     ));
+}
 
-    // Figures.
+/// The figures of every fold.
+fn figures(doc: &mut Vec<Block>, c: &FoldDoc) {
+    let out = c.out;
+    let folds = c.folds;
     doc.push(Block::Heading(2, "Figures".to_string()));
     doc.push(Block::Figure(
         "figures/scene_bars.png".to_string(),
@@ -543,8 +613,11 @@ fn fold_sections(
             }
         }
     }
+}
 
-    // Speed.
+/// Prediction throughput and wall time per fold.
+fn speed(doc: &mut Vec<Block>, c: &FoldDoc) {
+    let folds = c.folds;
     doc.push(Block::Heading(2, "Speed".to_string()));
     let rows = folds
         .iter()
@@ -566,8 +639,6 @@ fn fold_sections(
         .to_vec(),
         rows,
     ));
-
-    Ok(())
 }
 
 /// The transfer experiment: Table III with both targets side by side.
