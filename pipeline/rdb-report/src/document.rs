@@ -384,7 +384,7 @@ fn benchmark(doc: &mut Vec<Block>, c: &FoldDoc) {
     doc.push(Block::Para(format!(
         "The Social-GAN window rule on `world.txt` (UNIV = students001 + students003), ADE / FDE in meters as means over pedestrians. `{best}` takes the minimum over the samples per agent (not Social-GAN's per-scene minimum). RDB runs on the benchmark logs' frames with the fold's R, D and B; its normalised-pixel predictions are carried to meters through each scene's homography (Gaussians through its Jacobian)."
     )));
-    doc.push(Block::Para(cv_sampled_note(folds, &best, samples)));
+    doc.push(Block::Para(cv_sampled_note(folds, best, samples)));
     let bench_models = [
         "rdb",
         "rdb@mean",
