@@ -32,6 +32,9 @@ pub enum Error {
     /// The report stage failed.
     #[error(transparent)]
     Report(#[from] rdb_report::Error),
+    /// A frame could not be resized.
+    #[error(transparent)]
+    Resize(#[from] rdb_frames::ResizeError),
     /// Any other step.
     #[error("{0}")]
     Other(String),
@@ -170,7 +173,7 @@ pub fn bench_ingest(config: &IngestBenchConfig) -> Result<BenchReport, Error> {
             .map(rdb_frames::resize)
             .collect::<Result<Vec<_>, _>>()
     });
-    let small = small.map_err(Error::Other)?;
+    let small = small?;
     row("resize 64x64", s, format!("triangle, {threads}"));
     // One thread, like the OpenCV run below, so the two compare per core;
     // the best of CLAHE_REPEATS passes, since one pass takes tens of milliseconds.

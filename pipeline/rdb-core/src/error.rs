@@ -6,7 +6,7 @@ use std::path::PathBuf;
 #[non_exhaustive]
 pub enum Error {
     /// Reading or writing a file failed.
-    #[error("{op} {}: {source}", path.display())]
+    #[error("{op} {}", path.display())]
     Io {
         /// What was being done: "write", "rename", "read".
         op: &'static str,
@@ -16,7 +16,7 @@ pub enum Error {
         source: std::io::Error,
     },
     /// An Arrow table could not be encoded or decoded.
-    #[error("arrow table {}: {source}", path.display())]
+    #[error("arrow table {}", path.display())]
     Arrow {
         /// The table file.
         path: PathBuf,

@@ -28,6 +28,26 @@ pub enum Error {
     /// Writing a table failed.
     #[error(transparent)]
     Core(#[from] rdb_core::Error),
+    /// A camera message is not an image (see [`rdb_log::ImageError`]).
+    #[error("{}: camera message {sequence}", path.display())]
+    Image {
+        /// The log.
+        path: PathBuf,
+        /// The message's sequence number.
+        sequence: u32,
+        /// Why.
+        source: rdb_log::ImageError,
+    },
+    /// A camera image could not be resized to 64x64.
+    #[error("{}: camera message {sequence}", path.display())]
+    Resize {
+        /// The log.
+        path: PathBuf,
+        /// The message's sequence number.
+        sequence: u32,
+        /// Why.
+        source: ResizeError,
+    },
     /// The log's channels disagree.
     #[error("{}: {message}", path.display())]
     Inconsistent {
@@ -36,6 +56,21 @@ pub enum Error {
         /// What disagrees.
         message: String,
     },
+}
+
+/// Why an image could not be resized to 64x64.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ResizeError {
+    /// Its buffer does not match its size.
+    #[error("the image buffer does not match its size")]
+    Buffer(#[source] fir::ImageBufferError),
+    /// The resizer refused it.
+    #[error("the resizer failed")]
+    Resizer(#[source] fir::ResizeError),
+    /// The resizer returned fewer bytes than 64x64 RGB.
+    #[error("the resizer returned a short buffer")]
+    Short,
 }
 
 /// The result type of this crate.
@@ -67,23 +102,22 @@ pub struct FramesSummary {
 
 /// Resizes a frame to 64x64 with a triangle filter whose support grows with
 /// the shrink factor, so every source pixel contributes, as in an area filter.
-pub fn resize(img: &RgbImage) -> std::result::Result<RgbImage, String> {
+pub fn resize(img: &RgbImage) -> std::result::Result<RgbImage, ResizeError> {
     let (w, h) = img.dimensions();
     let src = fir::images::ImageRef::new(w, h, img.as_raw(), fir::PixelType::U8x3)
-        .map_err(|e| e.to_string())?;
+        .map_err(ResizeError::Buffer)?;
     let side = FRAME_SIDE as u32;
     let mut dst = fir::images::Image::new(side, side, fir::PixelType::U8x3);
     let options = fir::ResizeOptions::new()
         .resize_alg(fir::ResizeAlg::Convolution(fir::FilterType::Bilinear));
     fir::Resizer::new()
         .resize(&src, &mut dst, &options)
-        .map_err(|e| e.to_string())?;
-    RgbImage::from_raw(side, side, dst.into_vec())
-        .ok_or_else(|| "resize produced a short buffer".to_string())
+        .map_err(ResizeError::Resizer)?;
+    RgbImage::from_raw(side, side, dst.into_vec()).ok_or(ResizeError::Short)
 }
 
 /// Resizes to 64x64 and applies CLAHE: the bytes of one frames-table row.
-pub fn prepare(img: &RgbImage, config: &FramesConfig) -> std::result::Result<Vec<u8>, String> {
+pub fn prepare(img: &RgbImage, config: &FramesConfig) -> std::result::Result<Vec<u8>, ResizeError> {
     let small = resize(img)?;
     Ok(clahe_rgb(
         small.as_raw(),
@@ -125,15 +159,15 @@ pub fn build_tables(
                         m.sequence, m.log_time
                     ),
                 })?;
-            let img = rdb_log::decode_image(&m.schema, &m.data).map_err(|message| {
-                Error::Inconsistent {
-                    path: log_path.to_path_buf(),
-                    message: format!("camera message {}: {message}", m.sequence),
-                }
-            })?;
-            let image = prepare(&img, config).map_err(|message| Error::Inconsistent {
+            let img = rdb_log::decode_image(&m.schema, &m.data).map_err(|source| Error::Image {
                 path: log_path.to_path_buf(),
-                message: format!("camera message {}: {message}", m.sequence),
+                sequence: m.sequence,
+                source,
+            })?;
+            let image = prepare(&img, config).map_err(|source| Error::Resize {
+                path: log_path.to_path_buf(),
+                sequence: m.sequence,
+                source,
             })?;
             Ok(FrameRow {
                 frame,

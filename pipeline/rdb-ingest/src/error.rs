@@ -23,7 +23,7 @@ pub enum Error {
         path: PathBuf,
     },
     /// A homography file is invalid.
-    #[error("homography {}: {source}", path.display())]
+    #[error("homography {}", path.display())]
     Homography {
         /// The file.
         path: PathBuf,
@@ -39,7 +39,7 @@ pub enum Error {
         message: String,
     },
     /// An image could not be read or written.
-    #[error("image {}: {source}", path.display())]
+    #[error("image {}", path.display())]
     Image {
         /// The file.
         path: PathBuf,

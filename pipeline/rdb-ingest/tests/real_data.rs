@@ -163,6 +163,17 @@ fn vsp_sampling_reproduces_ucy_world_txt() {
     }
 }
 
+/// An error and its causes, as the CLI prints them (`{:#}`).
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s = format!("{s}: {c}");
+        cause = c.source();
+    }
+    s
+}
+
 #[test]
 fn missing_homography_and_singular_homography_are_named() {
     let dir = tempfile::tempdir().unwrap();
@@ -172,23 +183,20 @@ fn missing_homography_and_singular_homography_are_named() {
         dir.path().join("reference.png"),
     )
     .unwrap();
-    let e = SceneSource::load(dir.path(), &SceneOverrides::default())
-        .unwrap_err()
-        .to_string();
+    let e = SceneSource::load(dir.path(), &SceneOverrides::default()).unwrap_err();
+    let e = chain(&e);
     assert!(e.contains("homography") && e.contains("H.txt"), "{e}");
     std::fs::write(dir.path().join("H.txt"), "1 2 3\n2 4 6\n0 0 1\n").unwrap();
-    let e = SceneSource::load(dir.path(), &SceneOverrides::default())
-        .unwrap_err()
-        .to_string();
+    let e = SceneSource::load(dir.path(), &SceneOverrides::default()).unwrap_err();
+    let e = chain(&e);
     assert!(
         e.contains("singular homography") && e.contains("H.txt"),
         "{e}"
     );
     std::fs::remove_file(dir.path().join("reference.png")).unwrap();
     std::fs::write(dir.path().join("H.txt"), "1 0 0\n0 1 0\n0 0 1\n").unwrap();
-    let e = SceneSource::load(dir.path(), &SceneOverrides::default())
-        .unwrap_err()
-        .to_string();
+    let e = SceneSource::load(dir.path(), &SceneOverrides::default()).unwrap_err();
+    let e = chain(&e);
     assert!(
         e.contains("reference frame not found") && e.contains("reference.png"),
         "{e}"

@@ -9,7 +9,7 @@ mod mcap_file;
 mod reader;
 mod scene_log;
 
-pub use error::{Error, Result};
+pub use error::{Error, ImageError, Result};
 pub use mcap_file::{ChannelId, McapFile};
 pub use reader::{CameraFrame, McapRecording, RawMessage, decode_image};
 pub use scene_log::{CameraImage, LogFrame, SceneLog, SceneLogWriter};

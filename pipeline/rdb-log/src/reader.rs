@@ -5,7 +5,7 @@ use foxglove::Decode;
 use foxglove::messages::{CompressedImage, RawImage};
 use image::RgbImage;
 
-use crate::{Error, Result};
+use crate::{Error, ImageError, Result};
 
 /// One decoded camera frame and its log time.
 #[derive(Debug, Clone)]
@@ -145,10 +145,10 @@ impl McapRecording {
                         log_time: m.log_time,
                         image,
                     })
-                    .map_err(|message| Error::BadRecord {
+                    .map_err(|source| Error::Image {
                         path: self.path.clone(),
                         record: format!("{topic} message {}", m.sequence),
-                        message,
+                        source,
                     })
             })
             .collect()
@@ -226,55 +226,67 @@ impl McapRecording {
 }
 
 /// Decodes a Foxglove image message into RGB.
-pub fn decode_image(schema: &str, data: &[u8]) -> std::result::Result<RgbImage, String> {
+pub fn decode_image(schema: &str, data: &[u8]) -> std::result::Result<RgbImage, ImageError> {
     match schema {
         "foxglove.CompressedImage" => {
-            let msg = CompressedImage::decode(data).map_err(|e| e.to_string())?;
+            let msg = CompressedImage::decode(data).map_err(|source| ImageError::Protobuf {
+                schema: "foxglove.CompressedImage",
+                source,
+            })?;
             let format = match msg.format.as_str() {
                 "png" => image::ImageFormat::Png,
                 "jpeg" | "jpg" => image::ImageFormat::Jpeg,
-                other => return Err(format!("unsupported compressed image format {other:?}")),
+                other => return Err(ImageError::Format(other.to_string())),
             };
             image::load_from_memory_with_format(&msg.data, format)
                 .map(|i| i.into_rgb8())
-                .map_err(|e| e.to_string())
+                .map_err(ImageError::Decode)
         }
         "foxglove.RawImage" => {
-            let msg = RawImage::decode(data).map_err(|e| e.to_string())?;
-            let (w, h) = (msg.width as usize, msg.height as usize);
-            let channels = match msg.encoding.as_str() {
-                "rgb8" | "bgr8" => 3,
-                "rgba8" | "bgra8" => 4,
-                "mono8" => 1,
-                other => return Err(format!("unsupported raw image encoding {other:?}")),
-            };
-            let step = if msg.step == 0 {
-                w * channels
-            } else {
-                msg.step as usize
-            };
-            if step < w * channels || msg.data.len() < step * h {
-                return Err(format!(
-                    "raw image of {w}x{h} {} needs {} bytes, has {}",
-                    msg.encoding,
-                    step * h,
-                    msg.data.len()
-                ));
-            }
-            let mut out = RgbImage::new(msg.width, msg.height);
-            for (y, row) in msg.data.chunks(step).take(h).enumerate() {
-                for x in 0..w {
-                    let p = &row[x * channels..(x + 1) * channels];
-                    let rgb = match msg.encoding.as_str() {
-                        "bgr8" | "bgra8" => [p[2], p[1], p[0]],
-                        "mono8" => [p[0]; 3],
-                        _ => [p[0], p[1], p[2]],
-                    };
-                    out.put_pixel(x as u32, y as u32, image::Rgb(rgb));
-                }
-            }
-            Ok(out)
+            let msg = RawImage::decode(data).map_err(|source| ImageError::Protobuf {
+                schema: "foxglove.RawImage",
+                source,
+            })?;
+            raw_to_rgb(&msg)
         }
-        other => Err(format!("{other:?} is not an image schema")),
+        other => Err(ImageError::Schema(other.to_string())),
     }
+}
+
+/// A `foxglove.RawImage` as RGB.
+fn raw_to_rgb(msg: &RawImage) -> std::result::Result<RgbImage, ImageError> {
+    let (w, h) = (msg.width as usize, msg.height as usize);
+    let channels = match msg.encoding.as_str() {
+        "rgb8" | "bgr8" => 3,
+        "rgba8" | "bgra8" => 4,
+        "mono8" => 1,
+        other => return Err(ImageError::Encoding(other.to_string())),
+    };
+    let step = if msg.step == 0 {
+        w * channels
+    } else {
+        msg.step as usize
+    };
+    if step < w * channels || msg.data.len() < step * h {
+        return Err(ImageError::Short {
+            width: msg.width,
+            height: msg.height,
+            encoding: msg.encoding.clone(),
+            needs: step * h,
+            has: msg.data.len(),
+        });
+    }
+    let mut out = RgbImage::new(msg.width, msg.height);
+    for (y, row) in msg.data.chunks(step).take(h).enumerate() {
+        for x in 0..w {
+            let p = &row[x * channels..(x + 1) * channels];
+            let rgb = match msg.encoding.as_str() {
+                "bgr8" | "bgra8" => [p[2], p[1], p[0]],
+                "mono8" => [p[0]; 3],
+                _ => [p[0], p[1], p[2]],
+            };
+            out.put_pixel(x as u32, y as u32, image::Rgb(rgb));
+        }
+    }
+    Ok(out)
 }

@@ -173,110 +173,119 @@ impl Predictor<'_> {
         windows: &[&Window],
         seeds: &[u64],
     ) -> Result<Vec<Vec<Forecast>>> {
-        let dev = self.device;
         let Some(first) = windows.first() else {
             return Ok(Vec::new());
         };
         let obs = first.agents.first().map_or(0, |a| a.observed.len());
-        let steps = first.steps;
         let mut rngs: Vec<ChaCha8Rng> = seeds
             .iter()
             .map(|&s| ChaCha8Rng::seed_from_u64(s))
             .collect();
-        let per_window = self.samples + 1;
-        let rollouts: Vec<Rollout> = (0..windows.len())
-            .flat_map(|w| {
-                (0..per_window).map(move |s| Rollout {
-                    window: w,
-                    stochastic: s < per_window - 1,
-                })
-            })
-            .collect();
-        let agents_of = |w: usize| windows[w].agents.len();
-        // B's warm-up rows: window w holds its agents from warm_start[w] on.
-        let mut warm_start = vec![0];
-        for w in 0..windows.len() {
-            warm_start.push(warm_start[w] + agents_of(w));
-        }
-        // B's rollout rows: rollout j holds its window's agents from row_start[j] on.
-        let mut row_start = vec![0];
-        for (j, ro) in rollouts.iter().enumerate() {
-            row_start.push(row_start[j] + agents_of(ro.window));
-        }
-        let rows = row_start[rollouts.len()];
-        let batch = rollouts.len();
-        let latent = self.latents.first().map_or(0, Vec::len);
-        let width = self.max_agents * 3;
-        let t3 = |v: Vec<f32>, d0: usize, d1: usize, d2: usize| {
-            Tensor::<3>::from_data(TensorData::new(v, [d0, d1, d2]), dev)
-        };
-        let ints = |v: &[usize]| {
-            let v: Vec<i64> = v.iter().map(|&i| i as i64).collect();
-            let n = v.len();
-            Tensor::<1, Int>::from_data(TensorData::new(v, [n]), dev)
-        };
-        // Index maps: each rollout's window; each rollout row's warm-up row;
-        // each rollout row's rollout; each warm-up row's window.
-        let window_of_rollout: Vec<usize> = rollouts.iter().map(|r| r.window).collect();
-        let warm_of_row: Vec<usize> = rollouts
-            .iter()
-            .flat_map(|ro| warm_start[ro.window]..warm_start[ro.window + 1])
-            .collect();
-        let rollout_of_row: Vec<usize> = (0..batch)
-            .flat_map(|j| std::iter::repeat_n(j, row_start[j + 1] - row_start[j]))
-            .collect();
-        let window_of_warm: Vec<usize> = (0..windows.len())
-            .flat_map(|w| std::iter::repeat_n(w, agents_of(w)))
-            .collect();
-        let copy = |s: LstmState<2>, idx: &[usize]| {
-            let idx = ints(idx);
-            LstmState::new(s.cell.select(0, idx.clone()), s.hidden.select(0, idx))
-        };
-
-        // Warm-up of D on the observed frames' latents and agents, once per
-        // window (and only if D runs: D_unsup's noise would shift B(s)'s draws).
-        let (mut mixture, mut d_state, warm_scene) = if self.uses_d() {
-            let mut z_obs = Vec::with_capacity(windows.len() * obs * latent);
-            let mut a_obs = vec![0f32; windows.len() * obs * width];
-            for (w, win) in windows.iter().enumerate() {
-                for t in 0..obs {
-                    let frame = win.start + t;
-                    z_obs.extend_from_slice(&self.latents[frame]);
-                    let agents: Vec<(i64, f32, f32)> = tracks.agents[frame]
-                        .iter()
-                        .map(|&(id, p)| (id, p[0] as f32, p[1] as f32))
-                        .collect();
-                    let off = (w * obs + t) * width;
-                    d_condition(
-                        &agents,
-                        self.max_agents,
-                        self.d_noise.then(|| &mut rngs[w]),
-                        &mut a_obs[off..off + width],
-                    );
-                }
-            }
-            let z = t3(z_obs, windows.len(), obs, latent);
-            let (out, h, state) =
-                self.d
-                    .forward(z.clone(), t3(a_obs, windows.len(), obs, width), None);
-            let idx = ints(&window_of_rollout);
-            let per_rollout = MdnOutput {
-                logits: out.logits.select(0, idx.clone()),
-                mu: out.mu.select(0, idx.clone()),
-                log_sigma: out.log_sigma.select(0, idx),
-            };
-            (
-                Some(Mixture::of(&per_rollout, obs)?),
-                Some(copy(state, &window_of_rollout)),
-                self.scene(z, h),
-            )
+        let layout = Layout::new(windows, self.samples + 1);
+        let mut d = if self.uses_d() {
+            Some(self.warm_up_d(tracks, windows, obs, &layout, &mut rngs)?)
         } else {
-            (None, None, None)
+            None
         };
+        let warm_scene = d.as_mut().and_then(|d| d.scene.take());
+        let mut b = self.warm_up_b(windows, obs, warm_scene, &layout)?;
+        let rows = layout.rows();
+        let rollout_rows = self.ints(&layout.rollout_of_row);
+        let mut paths = vec![Vec::with_capacity(first.steps); rows];
+        for k in 0..first.steps {
+            let next = self.draw_step(&layout, &mut b, &mut rngs, &mut paths);
+            if k + 1 == first.steps {
+                break;
+            }
+            // D imagines the next latent and steps on it with the agents' new positions.
+            let scene = match &mut d {
+                Some(d) => {
+                    let frames = |ro: &Rollout| windows[ro.window].start + obs + k;
+                    self.step_d(d, windows, &layout, &b.last, frames, &mut rngs)?
+                        .map(|s| s.select(0, rollout_rows.clone()))
+                }
+                None => None,
+            };
+            let input = self.t3(next, [rows, 1, AGENT_FEATURES]);
+            let (g, state) = self.b.forward(input, scene, b.state.take());
+            b.state = Some(state);
+            b.gauss = last_gaussian(&g.mu, &g.sigma, &g.rho, 1)?;
+        }
+        Ok(layout.forecasts(windows, &paths, self.samples))
+    }
 
-        // Warm-up of B on the observed steps (zeros where absent, as in
-        // training), once per window's agents.
-        let warm_rows = warm_start[windows.len()];
+    fn t3(&self, v: Vec<f32>, shape: [usize; 3]) -> Tensor<3> {
+        Tensor::<3>::from_data(TensorData::new(v, shape), self.device)
+    }
+
+    fn ints(&self, v: &[usize]) -> Tensor<1, Int> {
+        let v: Vec<i64> = v.iter().map(|&i| i as i64).collect();
+        let n = v.len();
+        Tensor::<1, Int>::from_data(TensorData::new(v, [n]), self.device)
+    }
+
+    /// `s`'s rows `idx`, in that order.
+    fn copy(&self, s: LstmState<2>, idx: &[usize]) -> LstmState<2> {
+        let idx = self.ints(idx);
+        LstmState::new(s.cell.select(0, idx.clone()), s.hidden.select(0, idx))
+    }
+
+    /// D's warm-up on the observed frames' latents and agents, once per
+    /// window (and only if D runs: D_unsup's noise would shift B(s)'s draws).
+    fn warm_up_d(
+        &self,
+        tracks: &Tracks,
+        windows: &[&Window],
+        obs: usize,
+        layout: &Layout,
+        rngs: &mut [ChaCha8Rng],
+    ) -> Result<DState> {
+        let (latent, width) = (self.latent(), self.max_agents * 3);
+        let mut z_obs = Vec::with_capacity(windows.len() * obs * latent);
+        let mut a_obs = vec![0f32; windows.len() * obs * width];
+        for (w, win) in windows.iter().enumerate() {
+            for t in 0..obs {
+                let frame = win.start + t;
+                z_obs.extend_from_slice(&self.latents[frame]);
+                let agents: Vec<(i64, f32, f32)> = tracks.agents[frame]
+                    .iter()
+                    .map(|&(id, p)| (id, p[0] as f32, p[1] as f32))
+                    .collect();
+                let off = (w * obs + t) * width;
+                d_condition(
+                    &agents,
+                    self.max_agents,
+                    self.d_noise.then(|| &mut rngs[w]),
+                    &mut a_obs[off..off + width],
+                );
+            }
+        }
+        let z = self.t3(z_obs, [windows.len(), obs, latent]);
+        let a = self.t3(a_obs, [windows.len(), obs, width]);
+        let (out, h, state) = self.d.forward(z.clone(), a, None);
+        let idx = self.ints(&layout.window_of_rollout);
+        let per_rollout = MdnOutput {
+            logits: out.logits.select(0, idx.clone()),
+            mu: out.mu.select(0, idx.clone()),
+            log_sigma: out.log_sigma.select(0, idx),
+        };
+        Ok(DState {
+            mixture: Mixture::of(&per_rollout, obs)?,
+            state: Some(self.copy(state, &layout.window_of_rollout)),
+            scene: self.scene(z, h),
+        })
+    }
+
+    /// B's warm-up on the observed steps (zeros where absent, as in
+    /// training), once per window's agents; then a copy per rollout.
+    fn warm_up_b(
+        &self,
+        windows: &[&Window],
+        obs: usize,
+        warm_scene: Option<Tensor<3>>,
+        layout: &Layout,
+    ) -> Result<BState> {
+        let warm_rows = layout.warm_start[windows.len()];
         let mut feats = Vec::with_capacity(warm_rows * obs * AGENT_FEATURES);
         let mut warm_last = Vec::with_capacity(warm_rows);
         for win in windows {
@@ -294,102 +303,207 @@ impl Predictor<'_> {
             }
         }
         let (g, warm_state) = self.b.forward(
-            t3(feats, warm_rows, obs, AGENT_FEATURES),
-            warm_scene.map(|s| s.select(0, ints(&window_of_warm))),
+            self.t3(feats, [warm_rows, obs, AGENT_FEATURES]),
+            warm_scene.map(|s| s.select(0, self.ints(&layout.window_of_warm))),
             None,
         );
         let warm_gauss = last_gaussian(&g.mu, &g.sigma, &g.rho, obs)?;
-        let mut gauss: Vec<Step> = warm_of_row.iter().map(|&r| warm_gauss[r]).collect();
-        let mut last: Vec<[f64; 2]> = warm_of_row.iter().map(|&r| warm_last[r]).collect();
-        let mut b_state = copy(warm_state, &warm_of_row);
-        let rollout_rows = ints(&rollout_of_row);
+        Ok(BState {
+            gauss: layout.warm_of_row.iter().map(|&r| warm_gauss[r]).collect(),
+            last: layout.warm_of_row.iter().map(|&r| warm_last[r]).collect(),
+            state: Some(self.copy(warm_state, &layout.warm_of_row)),
+        })
+    }
 
-        let mut paths = vec![Vec::with_capacity(steps); rows];
+    /// Each rollout row's next position: a draw from B's Gaussian for a
+    /// stochastic rollout, its mean for the greedy one. Appends it to the
+    /// row's path and returns B's next input features.
+    fn draw_step(
+        &self,
+        layout: &Layout,
+        b: &mut BState,
+        rngs: &mut [ChaCha8Rng],
+        paths: &mut [Vec<[f64; 2]>],
+    ) -> Vec<f32> {
         let scale = f64::from(OFFSET_SCALE);
-        for k in 0..steps {
-            let mut next = Vec::with_capacity(rows * AGENT_FEATURES);
-            for (j, ro) in rollouts.iter().enumerate() {
-                for r in row_start[j]..row_start[j + 1] {
-                    let Step { mu, sigma, rho } = gauss[r];
-                    let d = if ro.stochastic {
-                        let rng = &mut rngs[ro.window];
-                        let (e1, e2) = (normal(rng), normal(rng));
-                        [
-                            mu[0] + sigma[0] * e1,
-                            mu[1] + sigma[1] * (rho * e1 + (1.0 - rho * rho).max(0.0).sqrt() * e2),
-                        ]
-                    } else {
-                        mu
-                    };
-                    let p = [last[r][0] + d[0] / scale, last[r][1] + d[1] / scale];
-                    paths[r].push(p);
-                    next.extend_from_slice(&agent_features(Some(f32s(last[r])), f32s(p)));
-                    last[r] = p;
-                }
+        let mut next = Vec::with_capacity(layout.rows() * AGENT_FEATURES);
+        for (j, ro) in layout.rollouts.iter().enumerate() {
+            let rows = layout.row_start[j]..layout.row_start[j + 1];
+            let row_states = b.gauss[rows.clone()].iter().zip(&mut b.last[rows.clone()]);
+            for ((step, last), path) in row_states.zip(&mut paths[rows]) {
+                let Step { mu, sigma, rho } = *step;
+                let d = if ro.stochastic {
+                    let rng = &mut rngs[ro.window];
+                    let (e1, e2) = (normal(rng), normal(rng));
+                    [
+                        mu[0] + sigma[0] * e1,
+                        mu[1] + sigma[1] * (rho * e1 + (1.0 - rho * rho).max(0.0).sqrt() * e2),
+                    ]
+                } else {
+                    mu
+                };
+                let p = [last[0] + d[0] / scale, last[1] + d[1] / scale];
+                path.push(p);
+                next.extend_from_slice(&agent_features(Some(f32s(*last)), f32s(p)));
+                *last = p;
             }
-            if k + 1 == steps {
-                break;
-            }
-            // D imagines the next latent and steps on it with the agents' new positions.
-            let mut scene = None;
-            if let Some(m) = &mixture {
-                let mut z_next = Vec::with_capacity(batch * latent);
-                for (j, ro) in rollouts.iter().enumerate() {
-                    if self.future_frames {
-                        let frame = windows[ro.window].start + obs + k;
-                        let z = self.latents.get(frame).ok_or_else(|| {
-                            Error::Data(format!(
-                                "eval.future_frames: no frame {frame} in the scene"
-                            ))
-                        })?;
-                        z_next.extend_from_slice(z);
-                    } else {
-                        let tau = ro.stochastic.then_some(self.temperature);
-                        m.sample(j, tau, &mut rngs[ro.window], &mut z_next);
-                    }
-                }
-                let mut a = vec![0f32; batch * width];
-                for (j, ro) in rollouts.iter().enumerate() {
-                    let agents: Vec<(i64, f32, f32)> = windows[ro.window]
-                        .agents
-                        .iter()
-                        .zip(&last[row_start[j]..row_start[j + 1]])
-                        .map(|(ag, p)| (ag.id, p[0] as f32, p[1] as f32))
-                        .collect();
-                    d_condition(
-                        &agents,
-                        self.max_agents,
-                        self.d_noise.then(|| &mut rngs[ro.window]),
-                        &mut a[j * width..(j + 1) * width],
-                    );
-                }
-                let z = t3(z_next, batch, 1, latent);
-                let (out, h, state) =
-                    self.d
-                        .forward(z.clone(), t3(a, batch, 1, width), d_state.take());
-                mixture = Some(Mixture::of(&out, 1)?);
-                d_state = Some(state);
-                scene = self.scene(z, h).map(|s| s.select(0, rollout_rows.clone()));
-            }
-            let (g, state) =
-                self.b
-                    .forward(t3(next, rows, 1, AGENT_FEATURES), scene, Some(b_state));
-            b_state = state;
-            gauss = last_gaussian(&g.mu, &g.sigma, &g.rho, 1)?;
         }
+        next
+    }
 
-        Ok(windows
+    /// One step of D per rollout: on its sampled next latent (or, with
+    /// `eval.future_frames`, the true one of frame `frame(rollout)`) and
+    /// the agents' positions `last`; B's scene vector for the step.
+    fn step_d(
+        &self,
+        d: &mut DState,
+        windows: &[&Window],
+        layout: &Layout,
+        last: &[[f64; 2]],
+        frame: impl Fn(&Rollout) -> usize,
+        rngs: &mut [ChaCha8Rng],
+    ) -> Result<Option<Tensor<3>>> {
+        let batch = layout.rollouts.len();
+        let (latent, width) = (self.latent(), self.max_agents * 3);
+        let mut z_next = Vec::with_capacity(batch * latent);
+        for (j, ro) in layout.rollouts.iter().enumerate() {
+            if self.future_frames {
+                let f = frame(ro);
+                let z = self.latents.get(f).ok_or_else(|| {
+                    Error::Data(format!("eval.future_frames: no frame {f} in the scene"))
+                })?;
+                z_next.extend_from_slice(z);
+            } else {
+                let tau = ro.stochastic.then_some(self.temperature);
+                d.mixture.sample(j, tau, &mut rngs[ro.window], &mut z_next);
+            }
+        }
+        let mut a = vec![0f32; batch * width];
+        for (j, ro) in layout.rollouts.iter().enumerate() {
+            let agents: Vec<(i64, f32, f32)> = windows[ro.window]
+                .agents
+                .iter()
+                .zip(&last[layout.row_start[j]..layout.row_start[j + 1]])
+                .map(|(ag, p)| (ag.id, p[0] as f32, p[1] as f32))
+                .collect();
+            d_condition(
+                &agents,
+                self.max_agents,
+                self.d_noise.then(|| &mut rngs[ro.window]),
+                &mut a[j * width..(j + 1) * width],
+            );
+        }
+        let z = self.t3(z_next, [batch, 1, latent]);
+        let a = self.t3(a, [batch, 1, width]);
+        let (out, h, state) = self.d.forward(z.clone(), a, d.state.take());
+        d.mixture = Mixture::of(&out, 1)?;
+        d.state = Some(state);
+        Ok(self.scene(z, h))
+    }
+
+    fn latent(&self) -> usize {
+        self.latents.first().map_or(0, Vec::len)
+    }
+}
+
+/// D during a batch's rollouts: its mixture for the next latent, its LSTM
+/// state per rollout, and (after the warm-up) B's scene vector per window.
+struct DState {
+    mixture: Mixture,
+    state: Option<LstmState<2>>,
+    scene: Option<Tensor<3>>,
+}
+
+/// B during a batch's rollouts, per rollout row: its Gaussian for the next
+/// offset, the last position, and its LSTM state.
+struct BState {
+    gauss: Vec<Step>,
+    last: Vec<[f64; 2]>,
+    state: Option<LstmState<2>>,
+}
+
+/// How a batch of windows lays out as rows: each window's `per_window`
+/// rollouts (the last greedy), and each rollout's rows (one per agent).
+struct Layout {
+    rollouts: Vec<Rollout>,
+    /// B's warm-up rows: window w holds its agents from `warm_start[w]` on.
+    warm_start: Vec<usize>,
+    /// B's rollout rows: rollout j holds its window's agents from `row_start[j]` on.
+    row_start: Vec<usize>,
+    window_of_rollout: Vec<usize>,
+    /// Each rollout row's warm-up row.
+    warm_of_row: Vec<usize>,
+    rollout_of_row: Vec<usize>,
+    window_of_warm: Vec<usize>,
+    per_window: usize,
+}
+
+impl Layout {
+    fn new(windows: &[&Window], per_window: usize) -> Self {
+        let rollouts: Vec<Rollout> = (0..windows.len())
+            .flat_map(|w| {
+                (0..per_window).map(move |s| Rollout {
+                    window: w,
+                    stochastic: s < per_window - 1,
+                })
+            })
+            .collect();
+        let agents_of = |w: usize| windows[w].agents.len();
+        let mut warm_start = vec![0];
+        for w in 0..windows.len() {
+            warm_start.push(warm_start[w] + agents_of(w));
+        }
+        let mut row_start = vec![0];
+        for (j, ro) in rollouts.iter().enumerate() {
+            row_start.push(row_start[j] + agents_of(ro.window));
+        }
+        let window_of_rollout = rollouts.iter().map(|r| r.window).collect();
+        let warm_of_row = rollouts
+            .iter()
+            .flat_map(|ro| warm_start[ro.window]..warm_start[ro.window + 1])
+            .collect();
+        let rollout_of_row = (0..rollouts.len())
+            .flat_map(|j| std::iter::repeat_n(j, row_start[j + 1] - row_start[j]))
+            .collect();
+        let window_of_warm = (0..windows.len())
+            .flat_map(|w| std::iter::repeat_n(w, agents_of(w)))
+            .collect();
+        Self {
+            rollouts,
+            warm_start,
+            row_start,
+            window_of_rollout,
+            warm_of_row,
+            rollout_of_row,
+            window_of_warm,
+            per_window,
+        }
+    }
+
+    fn rows(&self) -> usize {
+        self.row_start[self.rollouts.len()]
+    }
+
+    /// Each window's forecasts from the rows' paths: the stochastic
+    /// rollouts as samples, the greedy one as the single prediction.
+    fn forecasts(
+        &self,
+        windows: &[&Window],
+        paths: &[Vec<[f64; 2]>],
+        samples: usize,
+    ) -> Vec<Vec<Forecast>> {
+        windows
             .iter()
             .enumerate()
             .map(|(w, win)| {
-                let j0 = w * per_window;
-                let greedy = j0 + self.samples;
+                let j0 = w * self.per_window;
+                let greedy = j0 + samples;
                 (0..win.agents.len())
                     .map(|i| {
                         let samples: Vec<Vec<[f64; 2]>> = (j0..greedy)
-                            .map(|j| paths[row_start[j] + i].clone())
+                            .map(|j| paths[self.row_start[j] + i].clone())
                             .collect();
-                        let mean = paths[row_start[greedy] + i].clone();
+                        let mean = paths[self.row_start[greedy] + i].clone();
                         let gaussians = spread_about(&mean, &samples);
                         Forecast {
                             samples,
@@ -399,7 +513,7 @@ impl Predictor<'_> {
                     })
                     .collect()
             })
-            .collect())
+            .collect()
     }
 }
 
