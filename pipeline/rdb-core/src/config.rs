@@ -263,6 +263,28 @@ impl BInputs {
         usize::from(self.latent) * latent + usize::from(self.hidden) * hidden
     }
 
+    /// The model this B is in `metrics.json`, the review logs and the
+    /// tables: `rdb` (s, l, h), `b_lstm` (the paper's B(s)), `b_s_l`, `b_s_h`.
+    pub fn model_name(self) -> &'static str {
+        match (self.latent, self.hidden) {
+            (true, true) => "rdb",
+            (false, false) => "b_lstm",
+            (true, false) => "b_s_l",
+            (false, true) => "b_s_h",
+        }
+    }
+
+    /// The checkpoint folder's name of this B as an ablation variant (the
+    /// configured B's folder is `b`): `b_s`, `b_s_l`, `b_s_h`, `b_s_l_h`.
+    pub fn ablation_stage(self) -> &'static str {
+        match (self.latent, self.hidden) {
+            (false, false) => "b_s",
+            (true, false) => "b_s_l",
+            (false, true) => "b_s_h",
+            (true, true) => "b_s_l_h",
+        }
+    }
+
     /// The inputs as written in the config: `s`, `s,l`, `s,h` or `s,l,h`.
     pub fn label(self) -> String {
         let mut s = String::from("s");
@@ -514,6 +536,20 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_b_has_one_model_name_one_ablation_folder_and_its_label_parses_back() {
+        let all = ["s", "s,l", "s,h", "s,l,h"].map(|s| BInputs::parse(s).unwrap());
+        let names: std::collections::BTreeSet<_> = all.iter().map(|b| b.model_name()).collect();
+        let folders: std::collections::BTreeSet<_> =
+            all.iter().map(|b| b.ablation_stage()).collect();
+        assert_eq!((names.len(), folders.len()), (4, 4));
+        assert_eq!(all[3].model_name(), "rdb");
+        assert_eq!(all[0].model_name(), "b_lstm");
+        for b in all {
+            assert_eq!(BInputs::parse(&b.label()).unwrap(), b);
+        }
+    }
 
     #[test]
     fn sets_override_defaults() {

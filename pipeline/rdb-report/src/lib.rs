@@ -118,12 +118,7 @@ enum Model {
 impl Model {
     fn name(self) -> &'static str {
         match self {
-            Self::Learned(i) => match (i.latent, i.hidden) {
-                (true, true) => "rdb",
-                (false, false) => "b_lstm",
-                (true, false) => "b_s_l",
-                (false, true) => "b_s_h",
-            },
+            Self::Learned(i) => i.model_name(),
             Self::ConstVel => "const_vel",
             Self::Linear => "linear",
             Self::Still => "still",

@@ -789,13 +789,9 @@ pub fn test_scores(
 /// then `b_s`, `b_s_l`, `b_s_h` for the ablation variants.
 fn b_stage_name(i: usize, v: BInputs) -> &'static str {
     if i == 0 {
-        return Stage::B.name();
-    }
-    match (v.latent, v.hidden) {
-        (false, false) => "b_s",
-        (true, false) => "b_s_l",
-        (false, true) => "b_s_h",
-        (true, true) => "b_s_l_h",
+        Stage::B.name()
+    } else {
+        v.ablation_stage()
     }
 }
 #[cfg(test)]
