@@ -2,8 +2,11 @@
 //!
 //! A top-down camera looks at a table with five coloured gears. A gripper
 //! visits the gears in a fixed colour order, hovering over each for a few
-//! steps and hiding it. Four configurations place the gears so that the
-//! visiting order runs clockwise around the table, the fifth anticlockwise.
+//! steps and hiding it. In the paper's layouts four configurations place the
+//! gears so that the visiting order runs clockwise around the table, the
+//! fifth anticlockwise; the untied layouts ([`Layouts::Untied`]) train on
+//! orders that turn both ways, so that colour order and turning direction
+//! come apart.
 //! Each configuration is written as the MCAP recording a robot logger would
 //! produce: a camera channel of `foxglove.RawImage` and a gripper position
 //! channel in pixels. Everything is drawn from the seed: same seed, same bytes.
@@ -35,6 +38,76 @@ pub const GEAR_COLORS: [[u8; 3]; 5] = [
     [160, 60, 190], // purple
 ];
 
+/// Which family of table layouts the five configurations come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Layouts {
+    /// The paper's: four configurations whose colour order runs clockwise
+    /// round the ring of gears (`cw1`..`cw4`, training), one anticlockwise
+    /// (`acw`, test). In training, "the next gear clockwise" and "the next
+    /// gear in colour order" are always the same gear.
+    #[default]
+    Paper,
+    /// Training configurations whose colour order turns clockwise at some
+    /// steps and anticlockwise (or across the ring) at others
+    /// (`untied1`..`untied4`), and a test configuration anticlockwise all
+    /// the way round (`untied_acw`), as the paper's: only the colour rule
+    /// reaches the test.
+    Untied,
+}
+
+impl Layouts {
+    /// The name in the recordings' metadata and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Untied => "untied",
+        }
+    }
+
+    /// The configurations' names, the test one last.
+    pub fn names(self) -> [&'static str; 5] {
+        match self {
+            Self::Paper => ["cw1", "cw2", "cw3", "cw4", "acw"],
+            Self::Untied => ["untied1", "untied2", "untied3", "untied4", "untied_acw"],
+        }
+    }
+
+    /// The ring slot of each colour, per configuration, in fifths of a turn
+    /// anticlockwise on screen. The paper's run backwards round the ring
+    /// (clockwise) in training and forwards in the test; the untied ones mix
+    /// steps of +1, -1 and ±2 slots, each training order turning both ways.
+    fn slots(self, i: usize) -> [i32; 5] {
+        // Negative, not 4, 3, ...: the same angles to the last bit as the
+        // recordings made before the untied layouts existed.
+        const PAPER_CW: [i32; 5] = [0, -1, -2, -3, -4];
+        const ACW: [i32; 5] = [0, 1, 2, 3, 4];
+        const UNTIED: [[i32; 5]; 4] = [
+            [0, 2, 1, 4, 3],
+            [0, 1, 3, 2, 4],
+            [0, 3, 4, 2, 1],
+            [0, 4, 2, 3, 1],
+        ];
+        match (self, i) {
+            (_, 4) => ACW,
+            (Self::Paper, _) => PAPER_CW,
+            (Self::Untied, i) => UNTIED[i],
+        }
+    }
+}
+
+impl std::str::FromStr for Layouts {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "paper" => Ok(Self::Paper),
+            "untied" => Ok(Self::Untied),
+            other => Err(format!("layouts {other:?}: expected paper or untied")),
+        }
+    }
+}
+
 /// Knobs of the simulation.
 #[derive(Debug, Clone)]
 pub struct SimConfig {
@@ -50,6 +123,8 @@ pub struct SimConfig {
     pub hover_steps: usize,
     /// Gripper speed between gears, pixels per step.
     pub speed: f64,
+    /// The family of table layouts.
+    pub layouts: Layouts,
 }
 
 impl Default for SimConfig {
@@ -61,6 +136,7 @@ impl Default for SimConfig {
             fps: 10.0,
             hover_steps: 6,
             speed: 3.5,
+            layouts: Layouts::Paper,
         }
     }
 }
@@ -76,32 +152,81 @@ pub struct Configuration {
     pub gears: [(f64, f64); 5],
 }
 
-/// The five configurations of a seed: four clockwise, one anticlockwise.
+/// The five configurations of a seed, the test one last: the gears on a
+/// jittered ring, each colour at its slot of [`Layouts`].
 pub fn configurations(sim: &SimConfig) -> Vec<Configuration> {
-    let names = ["cw1", "cw2", "cw3", "cw4", "acw"];
-    names
+    sim.layouts
+        .names()
         .iter()
         .enumerate()
         .map(|(i, name)| {
             let mut rng =
                 ChaCha8Rng::seed_from_u64(sim.seed.wrapping_mul(1_000_003).wrapping_add(i as u64));
-            let clockwise = i < 4;
+            let slots = sim.layouts.slots(i);
             let c = f64::from(sim.size) / 2.0;
             let phase = rng.random::<f64>() * TAU;
             let gears = std::array::from_fn(|k| {
                 // Screen angle: increasing phi turns anticlockwise (row grows downwards).
-                let step = TAU / 5.0 * if clockwise { -1.0 } else { 1.0 };
-                let phi = phase + step * k as f64 + (rng.random::<f64>() - 0.5) * 0.35;
+                let phi =
+                    phase + TAU / 5.0 * f64::from(slots[k]) + (rng.random::<f64>() - 0.5) * 0.35;
                 let r = c * (0.58 + (rng.random::<f64>() - 0.5) * 0.12);
                 (c - r * phi.sin(), c + r * phi.cos())
             });
             Configuration {
                 name: (*name).to_string(),
-                clockwise,
+                clockwise: slots[1] == -1,
                 gears,
             }
         })
         .collect()
+}
+
+/// The gear reached first from gear `k` turning round the table centre,
+/// clockwise on screen or not, told from the gears' positions alone.
+fn next_round(config: &Configuration, k: usize, clockwise: bool, size: u32) -> usize {
+    let c = f64::from(size) / 2.0;
+    let angle = |&(row, col): &(f64, f64)| (c - row).atan2(col - c);
+    let from = angle(&config.gears[k]);
+    // Anticlockwise on screen is increasing angle.
+    let turn = |j: usize| {
+        let d = angle(&config.gears[j]) - from;
+        if clockwise { -d } else { d }.rem_euclid(TAU)
+    };
+    (0..5)
+        .filter(|&j| j != k)
+        .min_by(|&a, &b| turn(a).total_cmp(&turn(b)))
+        .unwrap_or(k)
+}
+
+/// How the colour order turns round the table: `clockwise` or
+/// `anticlockwise` at every step, else `mixed`.
+pub fn order(config: &Configuration, size: u32) -> &'static str {
+    let all = |cw: bool| (0..5).all(|k| next_round(config, k, cw, size) == (k + 1) % 5);
+    if all(true) {
+        "clockwise"
+    } else if all(false) {
+        "anticlockwise"
+    } else {
+        "mixed"
+    }
+}
+
+/// Of the colour-order transitions of the training configurations (all
+/// but the last), the share whose next gear in colour order is not the
+/// next gear clockwise, told from the gears' positions alone: 0 for the
+/// paper's layouts, where no training window can tell the colour rule
+/// from the turning direction.
+pub fn untied_share(configs: &[Configuration], size: u32) -> f64 {
+    let training = &configs[..configs.len().saturating_sub(1)];
+    let differ: usize = training
+        .iter()
+        .map(|c| {
+            (0..5)
+                .filter(|&k| next_round(c, k, true, size) != (k + 1) % 5)
+                .count()
+        })
+        .sum();
+    differ as f64 / (5 * training.len()).max(1) as f64
 }
 
 /// The gripper's path: glide to the next gear in colour order, hover, repeat.
@@ -245,6 +370,7 @@ pub fn simulate(config: &Configuration, sim: &SimConfig, path: &Path) -> rdb_log
     let mut info = BTreeMap::new();
     info.insert("seed".to_string(), sim.seed.to_string());
     info.insert("configuration".to_string(), config.name.clone());
+    info.insert("layouts".to_string(), sim.layouts.name().to_string());
     info.insert(
         "gears_rowcol".to_string(),
         serde_json::to_string(&config.gears).unwrap_or_default(),
@@ -285,6 +411,52 @@ pub fn simulate_all(dir: &Path, sim: &SimConfig) -> rdb_log::Result<Vec<PathBuf>
             simulate(c, sim, &path).map(|()| path)
         })
         .collect()
+}
+
+/// Every configuration's table side by side, each with one round of the
+/// gripper's path drawn from gear to gear in colour order (red, yellow,
+/// green, blue, purple) and the step into the first gear marked by a white
+/// dot: the picture of the layouts in docs/robot.md.
+pub fn layouts_picture(sim: &SimConfig) -> RgbImage {
+    let configs = configurations(sim);
+    let scale = 2u32;
+    let side = sim.size * scale;
+    let gap = 8;
+    let width = configs.len() as u32 * (side + gap) - gap;
+    let mut out = RgbImage::from_pixel(width, side, Rgb([255, 255, 255]));
+    let background = table(sim);
+    for (i, config) in configs.iter().enumerate() {
+        let far = (-100.0, -100.0);
+        let panel = image::imageops::resize(
+            &render(&background, config, far, sim.size),
+            side,
+            side,
+            image::imageops::FilterType::Nearest,
+        );
+        let x0 = i as u32 * (side + gap);
+        image::imageops::replace(&mut out, &panel, i64::from(x0), 0);
+        let at = |(row, col): (f64, f64)| {
+            (
+                x0 as f32 + (col * f64::from(scale)) as f32,
+                (row * f64::from(scale)) as f32,
+            )
+        };
+        for k in 0..5 {
+            let (a, b) = (at(config.gears[k]), at(config.gears[(k + 1) % 5]));
+            draw_line_segment_mut(&mut out, a, b, Rgb([255, 255, 255]));
+            draw_line_segment_mut(
+                &mut out,
+                (a.0, a.1 + 1.0),
+                (b.0, b.1 + 1.0),
+                Rgb([255, 255, 255]),
+            );
+            // A dot a fifth of the way from each gear shows which way it leaves.
+            let (dx, dy) = ((b.0 - a.0) * 0.2, (b.1 - a.1) * 0.2);
+            let dot = ((a.0 + dx).round() as i32, (a.1 + dy).round() as i32);
+            draw_filled_circle_mut(&mut out, dot, 3, Rgb([255, 255, 255]));
+        }
+    }
+    out
 }
 
 /// Total signed angle (radians) the path sweeps around the image centre,
@@ -348,6 +520,55 @@ mod tests {
             swept[4] > 4.0 * TAU,
             "the test configuration sweeps positive: {swept:?}"
         );
+    }
+
+    #[test]
+    fn only_the_untied_layouts_tell_colour_order_from_turning_direction() {
+        let paper = SimConfig::default();
+        assert_eq!(untied_share(&configurations(&paper), paper.size), 0.0);
+        let untied = SimConfig {
+            layouts: Layouts::Untied,
+            ..SimConfig::default()
+        };
+        let configs = configurations(&untied);
+        let share = untied_share(&configs, untied.size);
+        assert!(share > 0.4, "{share}");
+        let orders: Vec<&str> = configs.iter().map(|c| order(c, untied.size)).collect();
+        assert_eq!(
+            orders,
+            ["mixed", "mixed", "mixed", "mixed", "anticlockwise"]
+        );
+        let paper_orders: Vec<&str> = configurations(&paper)
+            .iter()
+            .map(|c| order(c, paper.size))
+            .collect();
+        assert_eq!(paper_orders[..4], ["clockwise"; 4]);
+        // Its test configuration is the paper's: anticlockwise all the way.
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let test = swept_angle(&gripper_path(&configs[4], &untied, &mut rng), untied.size);
+        assert!(test > 4.0 * TAU, "{test}");
+        assert_eq!(configs[4].name, "untied_acw");
+    }
+
+    #[test]
+    fn untied_layouts_same_seed_same_bytes_and_their_metadata_says_so() {
+        let dir = tempfile::tempdir().unwrap();
+        let sim = SimConfig {
+            layouts: Layouts::Untied,
+            ..small()
+        };
+        let c = &configurations(&sim)[1];
+        let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
+        simulate(c, &sim, &a).unwrap();
+        simulate(c, &sim, &b).unwrap();
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        let meta = rdb_log::McapRecording::open(&a)
+            .unwrap()
+            .metadata("simulation")
+            .unwrap()
+            .unwrap();
+        assert_eq!(meta["layouts"], "untied");
+        assert_eq!(meta["configuration"], "untied2");
     }
 
     #[test]

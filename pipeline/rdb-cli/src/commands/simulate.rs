@@ -25,6 +25,10 @@ pub(crate) struct RobotArgs {
     /// Camera image side in pixels.
     #[arg(long, default_value_t = rdb_sim::SimConfig::default().size)]
     size: u32,
+    /// The table layouts: `paper` (four clockwise, one anticlockwise) or
+    /// `untied` (training orders that turn both ways; docs/robot.md).
+    #[arg(long, default_value = "paper")]
+    layouts: rdb_sim::Layouts,
 }
 
 impl SimulateCommand {
@@ -34,29 +38,36 @@ impl SimulateCommand {
             seed: args.seed,
             frames: args.frames,
             size: args.size,
+            layouts: args.layouts,
             ..rdb_sim::SimConfig::default()
         };
         let started = std::time::Instant::now();
         let paths = rdb_sim::simulate_all(&args.out, &sim)
             .with_context(|| format!("simulating into {}", args.out.display()))?;
-        let rows: Vec<Vec<String>> = rdb_sim::configurations(&sim)
+        let picture = args.out.join(format!("layouts-{}.png", sim.layouts.name()));
+        rdb_sim::layouts_picture(&sim)
+            .save(&picture)
+            .with_context(|| format!("writing {}", picture.display()))?;
+        let configs = rdb_sim::configurations(&sim);
+        let rows: Vec<Vec<String>> = configs
             .iter()
             .zip(&paths)
             .map(|(c, p)| {
                 vec![
                     c.name.clone(),
-                    if c.clockwise {
-                        "clockwise"
-                    } else {
-                        "anticlockwise"
-                    }
-                    .to_string(),
+                    rdb_sim::order(c, sim.size).to_string(),
                     sim.frames.to_string(),
                     p.display().to_string(),
                 ]
             })
             .collect();
         print_table(&["configuration", "order", "frames", "written"], &rows);
+        println!(
+            "{} layouts: in {:.0} % of the training transitions the next gear in colour order is not the next clockwise",
+            sim.layouts.name(),
+            100.0 * rdb_sim::untied_share(&configs, sim.size)
+        );
+        println!("the layouts' picture: {}", picture.display());
         println!(
             "{} recordings in {:.1} s",
             paths.len(),
