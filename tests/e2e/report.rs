@@ -239,6 +239,28 @@ fn scores_over_agents(msgs: &[Value], which: Scored, horizon: usize) -> (f64, f6
     (ade / n as f64, fde / n as f64, n)
 }
 
+/// Runs `tests/interop/<script> <arg>` with the tests' Python (`.venv`'s,
+/// first on PATH under `just test`).
+fn interop_script(script: &str, arg: &Path) -> std::process::Output {
+    Command::new("python3")
+        .arg(super::project().join("tests/interop").join(script))
+        .arg(arg)
+        .output()
+        .expect("python3 with the interop packages: tests/setup installs them into .venv")
+}
+
+/// [`interop_script`], which must succeed (else `what` and its output); its stdout.
+fn interop_check(script: &str, arg: &Path, what: &str) -> String {
+    let out = interop_script(script, arg);
+    assert!(
+        out.status.success(),
+        "{what}: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 #[test]
 fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
     let tmp = tempfile::tempdir().unwrap();
@@ -319,19 +341,11 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
     }
 
     // Every metric recomputed from scores.arrow with Python polars.
-    let script = super::project().join("tests/interop/metrics_from_scores.py");
-    let recomputed = Command::new("python3")
-        .arg(&script)
-        .arg(&run)
-        .output()
-        .expect("python3 with polars is needed: tests/setup installs it into .venv");
-    assert!(
-        recomputed.status.success(),
-        "metrics.json does not recompute from scores.arrow: {}{}",
-        String::from_utf8_lossy(&recomputed.stdout),
-        String::from_utf8_lossy(&recomputed.stderr)
+    let said = interop_check(
+        "metrics_from_scores.py",
+        &run,
+        "metrics.json does not recompute from scores.arrow",
     );
-    let said = String::from_utf8_lossy(&recomputed.stdout);
     let entries: usize = said.split_whitespace().next().unwrap().parse().unwrap();
     assert!(entries > 40, "{said}");
     // ... and a metrics.json that is not the table's fails the check.
@@ -341,11 +355,7 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
     let mut changed = m.clone();
     changed["paper"]["zara01"]["rdb@mean"]["12"]["ade"] = serde_json::json!(0.5);
     std::fs::write(tampered.join("metrics.json"), changed.to_string()).unwrap();
-    let refused = Command::new("python3")
-        .arg(&script)
-        .arg(&tampered)
-        .output()
-        .unwrap();
+    let refused = interop_script("metrics_from_scores.py", &tampered);
     assert!(
         !refused.status.success()
             && String::from_utf8_lossy(&refused.stderr).contains("/paper/zara01/rdb@mean/12/ade"),
@@ -427,16 +437,10 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
 
     // The review log opens in Rerun's web viewer (headless chromium) with the
     // shipped blueprint: its views, no errors, predictions over the camera.
-    let viewed = Command::new("python3")
-        .arg(super::project().join("tests/interop/rerun_web.py"))
-        .arg(&paper_log)
-        .output()
-        .expect("python3 with rerun-sdk and playwright: tests/setup installs them into .venv");
-    assert!(
-        viewed.status.success(),
-        "the review log does not open in Rerun's web viewer: {}{}",
-        String::from_utf8_lossy(&viewed.stdout),
-        String::from_utf8_lossy(&viewed.stderr)
+    interop_check(
+        "rerun_web.py",
+        &paper_log,
+        "the review log does not open in Rerun's web viewer",
     );
 
     // Figures and documents.

@@ -183,12 +183,61 @@ fn final_weights(checkpoints: &Path, stage: &str) -> String {
     digests.last().unwrap().as_str().unwrap().to_string()
 }
 
+/// The units of `rdb train --plan`: (stage, key, upstream keys, done).
+fn plan(tables: &Path, checkpoints: &Path) -> Vec<(String, String, Vec<String>, bool)> {
+    let out = ok(&train_args(tables, checkpoints, &["--plan"]));
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    v["units"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|u| {
+            let up = u["upstream"].as_array().unwrap();
+            (
+                u["stage"].as_str().unwrap().to_string(),
+                u["key"].as_str().unwrap().to_string(),
+                up.iter().map(|k| k.as_str().unwrap().to_string()).collect(),
+                u["done"].as_bool().unwrap(),
+            )
+        })
+        .collect()
+}
+
 #[test]
 fn train_caches_retrains_downstream_and_repeats_its_weights() {
     let tmp = tempfile::tempdir().unwrap();
     let tables = copy_tables(tmp.path());
     let ck = tmp.path().join("ck");
+    // The plan names the stages the run trains, under the keys it uses.
+    let before = plan(&tables, &ck);
+    assert!(before.iter().all(|u| !u.3), "{before:?}");
+    assert!(!ck.exists(), "--plan writes nothing");
     assert_eq!(outcomes(&train(&tables, &ck, &[])), ["trained"; 4]);
+    let after = plan(&tables, &ck);
+    assert!(after.iter().all(|u| u.3), "{after:?}");
+    let contract: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ck.join("zara01/fold.json")).unwrap())
+            .unwrap();
+    let trained: Vec<(String, String)> = contract["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            (
+                s["stage"].as_str().unwrap().into(),
+                s["key"].as_str().unwrap().into(),
+            )
+        })
+        .collect();
+    let planned: Vec<(String, String)> = after.iter().map(|u| (u.0.clone(), u.1.clone())).collect();
+    assert_eq!(planned, trained);
+    assert_eq!(
+        before.iter().map(|u| &u.1).collect::<Vec<_>>(),
+        planned.iter().map(|u| &u.1).collect::<Vec<_>>()
+    );
+    let key = |stage: &str| after.iter().find(|u| u.0 == stage).unwrap().1.clone();
+    let d = after.iter().find(|u| u.0 == "d").unwrap();
+    assert_eq!(d.2, [key("r")], "D needs R first");
     assert_eq!(
         outcomes(&train(&tables, &ck, &[])),
         ["cached"; 4],

@@ -16,6 +16,7 @@ pub mod fold;
 mod hash;
 mod homography;
 mod manifest;
+pub mod plan;
 mod prediction;
 mod protocol;
 mod scene;

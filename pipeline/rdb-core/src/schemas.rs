@@ -14,6 +14,7 @@ pub fn generated() -> Vec<(&'static str, String)> {
         ("rdb.Fold.json", text::<FoldFile>()),
         ("rdb.Prediction.json", text::<Prediction>()),
         ("rdb.Metrics.json", text::<MetricsMessage>()),
+        ("rdb.Plan.json", text::<crate::plan::Plan>()),
     ]
 }
 
@@ -55,7 +56,7 @@ mod tests {
             let title = value["title"].as_str().unwrap_or_default();
             assert_eq!(format!("{title}.json"), name);
             for p in crate::Protocol::ALL {
-                if name != "rdb.Fold.json" {
+                if !["rdb.Fold.json", "rdb.Plan.json"].contains(&name) {
                     assert!(schema.contains(&format!("\"{p}\"")), "{name} lacks {p}");
                 }
             }

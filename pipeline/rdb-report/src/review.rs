@@ -134,7 +134,8 @@ pub(crate) fn write(
         for (w, fs) in windows.iter().zip(forecasts) {
             let t = scene.timestamps[w.start + scene.protocol.observe() - 1];
             write_window(&mut file, scene, model, w, fs, ch, t)?;
-            if let Some(msg) = window_metrics(scene.protocol, model, w, fs, &mut running) {
+            let one = std::slice::from_ref(fs);
+            if let Some(msg) = window_metrics(scene.protocol, model, w, one, &mut running) {
                 file.write_json(metrics, t, &msg)?;
             }
         }
@@ -328,12 +329,13 @@ fn write_window(
 }
 
 /// The window's own score and the running score of the log so far, at the
-/// protocol's longest horizon (none for a window that does not reach it).
+/// protocol's longest horizon (none for a window that does not reach it);
+/// `forecasts` is the window's one list of forecasts.
 fn window_metrics(
     protocol: Protocol,
     model: &str,
     w: &Window,
-    fs: &[Forecast],
+    forecasts: &[Vec<Forecast>],
     running: &mut Accumulator,
 ) -> Option<MetricsMessage> {
     let horizon = protocol.max_horizon();
@@ -344,7 +346,7 @@ fn window_metrics(
     let scored = rdb_eval::window_scores(
         protocol,
         std::slice::from_ref(w),
-        &[fs.to_vec()],
+        forecasts,
         horizon,
         Pick::First,
         spread_floor(protocol),
@@ -389,7 +391,6 @@ fn metrics_message(
     }
 }
 
-/// A predicted path drawn from the last observed position.
 /// One drawn path of a prediction: its points, colour, opacity and width.
 struct Stroke {
     line: Vec<[f64; 2]>,
@@ -409,6 +410,7 @@ impl Stroke {
     }
 }
 
+/// A predicted path drawn from the last observed position.
 fn with_start(observed: &[[f64; 2]], path: &[[f64; 2]]) -> Vec<[f64; 2]> {
     observed
         .last()

@@ -17,6 +17,7 @@ use burn::optim::AdamConfig;
 use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::prelude::*;
 use rdb_core::fold::{Contract, FOLD_FILE_VERSION, FoldFile, Role, StageEntry, TableHashes};
+use rdb_core::plan::{Unit, UnitKind};
 use rdb_core::{BInputs, SceneTables, TrainConfig};
 use rdb_models::feed::{b_config, d_config, r_config, seed_init};
 use rdb_models::{AgentLstm, InfoVae, MdnRnn, TrainedFold, encode_all};
@@ -249,6 +250,57 @@ fn train(
     })
 }
 
+/// The fold's training stages as units of work, in training order (what
+/// `rdb train --plan` prints): each stage's cache key, the keys it needs
+/// done first, the tables it reads, its checkpoint folder, and whether it is
+/// complete already. Nothing trains; the keys are those `train_fold` uses.
+pub fn plan_fold(fold: &str, config: &TrainConfig, paths: &TrainPaths) -> Result<Vec<Unit>> {
+    struct Silent;
+    impl Reporter for Silent {}
+    let run = FoldRun::new(fold, config, paths, None, &Silent)?;
+    let tables = |scenes: &[SceneTables], which: &str| -> Vec<PathBuf> {
+        scenes
+            .iter()
+            .map(|s| paths.tables.join(format!("{}.{which}.arrow", s.name)))
+            .collect()
+    };
+    let (train, test) = (run.train_scenes(), std::slice::from_ref(run.test()));
+    let train_both = [tables(train, "frames"), tables(train, "agents")].concat();
+    let mut units = Vec::new();
+    let mut add = |st: &cache::Stage, upstream: &[&str], inputs: Vec<PathBuf>| {
+        units.push(Unit {
+            kind: UnitKind::Train,
+            fold: fold.to_string(),
+            stage: st.name.to_string(),
+            key: st.key.clone(),
+            upstream: upstream.iter().map(|k| (*k).to_string()).collect(),
+            inputs,
+            outputs: vec![st.dir.clone()],
+            done: cache::will_reuse(st, false),
+        });
+    };
+    let r = run.r_stage();
+    add(&r, &[], tables(train, "frames"));
+    let adapt = run.r_adapt_stage(&r.key);
+    add(&adapt, &[&r.key], tables(test, "frames"));
+    let d = run.d_plan(&r.key, &adapt.key);
+    let mut d_up = vec![r.key.as_str()];
+    let mut d_inputs = train_both.clone();
+    if config.d_test_frames {
+        d_up.push(&adapt.key);
+        d_inputs.extend(tables(test, "frames"));
+    }
+    add(&d.stage, &d_up, d_inputs);
+    for b in run.b_plans(&r.key, &d.stage.key)? {
+        add(&b.stage, &[&r.key, &d.stage.key], train_both.clone());
+    }
+    if config.d_adapt.epochs > 0 {
+        let da = run.d_adapt_stage(&d.stage.key, &adapt.key);
+        add(&da, &[&d.stage.key, &adapt.key], tables(test, "frames"));
+    }
+    Ok(units)
+}
+
 /// One fold's training in progress: what every stage reads. Each stage is
 /// one method that keys its cached step and runs it (the cache trains,
 /// resumes or reuses it); [`train`] calls them in order.
@@ -377,19 +429,27 @@ impl<'a> FoldRun<'a> {
         cache::will_reuse(stage, self.forced(s))
     }
 
-    /// R on the training scenes' frames.
-    fn r(&self, reports: &mut Vec<Reported>) -> Result<Keyed<InfoVae>> {
+    /// R's stage: on the training scenes' frames.
+    fn r_stage(&self) -> cache::Stage<'a> {
         let config = self.config;
         let train = self.train_scenes();
-        let images: Vec<&[u8]> = train
-            .iter()
-            .flat_map(|s| s.images.iter().map(Vec::as_slice))
-            .collect();
+        let frames: usize = train.iter().map(|s| s.images.len()).sum();
         let hashes: Vec<&str> = train.iter().map(|s| s.frames_sha256.as_str()).collect();
         let settings = serde_json::json!({ "r": config.r });
         let key = Stage::R.key(config.seed, settings, &[], &hashes);
-        let batches = stages::batches(images.len(), config.r.optim.batch);
-        let st = self.stage(Stage::R.name(), &key, config.r.optim.epochs, batches);
+        let batches = stages::batches(frames, config.r.optim.batch);
+        self.stage(Stage::R.name(), &key, config.r.optim.epochs, batches)
+    }
+
+    /// R on the training scenes' frames.
+    fn r(&self, reports: &mut Vec<Reported>) -> Result<Keyed<InfoVae>> {
+        let config = self.config;
+        let images: Vec<&[u8]> = self
+            .train_scenes()
+            .iter()
+            .flat_map(|s| s.images.iter().map(Vec::as_slice))
+            .collect();
+        let st = self.r_stage();
         seed_init(&self.device, config.seed, Stage::R.name());
         let init = r_config(config).init(&self.device);
         let (r, report) = stages::fit_r(&self.run(&st, Stage::R), &config.r.optim, init, &images)?;
@@ -400,20 +460,27 @@ impl<'a> FoldRun<'a> {
         })
     }
 
-    /// R adapted to the test scene: images only, never positions.
-    fn r_adapt(&self, r: &Keyed<InfoVae>, reports: &mut Vec<Reported>) -> Result<Keyed<InfoVae>> {
+    /// R adapted's stage: the test scene's first frames, after R.
+    fn r_adapt_stage(&self, r_key: &str) -> cache::Stage<'a> {
         let config = self.config;
-        let n = self.adapt_n();
-        let images: Vec<&[u8]> = self.test().images[..n].iter().map(Vec::as_slice).collect();
         let settings = serde_json::json!({
             "adapt": config.adapt,
             "adapt_fraction": config.adapt_fraction,
         });
         let test_frames = [self.test().frames_sha256.as_str()];
-        let key = Stage::RAdapt.key(config.seed, settings, &[&r.key], &test_frames);
-        let batches = stages::batches(n, config.adapt.batch);
-        let name = Stage::RAdapt.name();
-        let st = self.stage(name, &key, config.adapt.epochs, batches);
+        let key = Stage::RAdapt.key(config.seed, settings, &[r_key], &test_frames);
+        let batches = stages::batches(self.adapt_n(), config.adapt.batch);
+        self.stage(Stage::RAdapt.name(), &key, config.adapt.epochs, batches)
+    }
+
+    /// R adapted to the test scene: images only, never positions.
+    fn r_adapt(&self, r: &Keyed<InfoVae>, reports: &mut Vec<Reported>) -> Result<Keyed<InfoVae>> {
+        let config = self.config;
+        let images: Vec<&[u8]> = self.test().images[..self.adapt_n()]
+            .iter()
+            .map(Vec::as_slice)
+            .collect();
+        let st = self.r_adapt_stage(&r.key);
         let run = self.run(&st, Stage::RAdapt);
         let (adapted, report) = stages::fit_r(&run, &config.adapt, r.module.clone(), &images)?;
         reports.push((Role::RAdapted, json(&r_config(config)), report));
@@ -624,6 +691,26 @@ impl<'a> FoldRun<'a> {
         Ok(bs)
     }
 
+    /// D adapted's windows: over the test scene's adaptation frames.
+    fn d_adapt_windows(&self) -> Vec<data::Window> {
+        data::windows_in(0, self.adapt_n(), self.config.seq_len + 1)
+    }
+
+    /// D adapted's stage: after D and R adapted, on the test scene's frames.
+    fn d_adapt_stage(&self, d_key: &str, adapt_key: &str) -> cache::Stage<'a> {
+        let config = self.config;
+        let settings = serde_json::json!({
+            "d_adapt": config.d_adapt,
+            "seq_len": config.seq_len,
+            "max_agents": config.max_agents,
+            "adapt_fraction": config.adapt_fraction,
+        });
+        let test_frames = [self.test().frames_sha256.as_str()];
+        let key = Stage::DAdapt.key(config.seed, settings, &[d_key, adapt_key], &test_frames);
+        let batches = stages::batches(self.d_adapt_windows().len(), config.d_adapt.batch);
+        self.stage(Stage::DAdapt.name(), &key, config.d_adapt.epochs, batches)
+    }
+
     /// D adapted to the test scene: its frames as the adapted R encodes them
     /// and noise in place of positions (images only, as R's adaptation), so
     /// that h_t carries the test scene's own dynamics. B keeps the D it
@@ -637,23 +724,8 @@ impl<'a> FoldRun<'a> {
     ) -> Result<MdnRnn> {
         let config = self.config;
         let n = self.adapt_n();
-        let windows = data::windows_in(0, n, config.seq_len + 1);
-        let settings = serde_json::json!({
-            "d_adapt": config.d_adapt,
-            "seq_len": config.seq_len,
-            "max_agents": config.max_agents,
-            "adapt_fraction": config.adapt_fraction,
-        });
-        let test_frames = [self.test().frames_sha256.as_str()];
-        let key = Stage::DAdapt.key(
-            config.seed,
-            settings,
-            &[&d.key, &r_adapted.key],
-            &test_frames,
-        );
-        let batches = stages::batches(windows.len(), config.d_adapt.batch);
-        let name = Stage::DAdapt.name();
-        let st = self.stage(name, &key, config.d_adapt.epochs, batches);
+        let windows = self.d_adapt_windows();
+        let st = self.d_adapt_stage(&d.key, &r_adapted.key);
         let train_len = self.train_scenes().len();
         let test_latents = if self.will_reuse(&st, Stage::DAdapt) {
             Vec::new()

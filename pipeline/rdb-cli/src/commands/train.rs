@@ -37,6 +37,10 @@ pub(crate) struct TrainCommand {
     /// Print the resolved config and exit.
     #[arg(long)]
     print_config: bool,
+    /// Print, as JSON (`schemas/rdb.Plan.json`), the stages this run would
+    /// train: key, upstream keys, inputs, outputs, done; train nothing.
+    #[arg(long)]
+    plan: bool,
 }
 
 impl TrainCommand {
@@ -57,6 +61,18 @@ impl TrainCommand {
         } else {
             vec![self.fold.clone()]
         };
+        if self.plan {
+            let mut units = Vec::new();
+            for fold in &folds {
+                units.extend(
+                    rdb_train::plan_fold(fold, &config, &paths)
+                        .with_context(|| format!("planning fold {fold}"))?,
+                );
+            }
+            let plan = rdb_core::plan::Plan { units };
+            println!("{}", serde_json::to_string_pretty(&plan)?);
+            return Ok(());
+        }
         for fold in folds {
             let started = std::time::Instant::now();
             let bars = StageBars::default();
