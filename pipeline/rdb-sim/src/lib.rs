@@ -144,10 +144,8 @@ impl Default for SimConfig {
 /// One table layout.
 #[derive(Debug, Clone, Serialize)]
 pub struct Configuration {
-    /// Recording name (`cw1`..`cw4`, `acw`).
+    /// Recording name (`cw1`..`cw4`, `acw`; `untied1`..`untied4`, `untied_acw`).
     pub name: String,
-    /// Whether the colour order runs clockwise on screen.
-    pub clockwise: bool,
     /// Gear centres (row, col) in visiting order.
     pub gears: [(f64, f64); 5],
 }
@@ -174,7 +172,6 @@ pub fn configurations(sim: &SimConfig) -> Vec<Configuration> {
             });
             Configuration {
                 name: (*name).to_string(),
-                clockwise: slots[1] == -1,
                 gears,
             }
         })

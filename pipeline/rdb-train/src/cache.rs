@@ -109,6 +109,8 @@ impl StageKey<'_> {
 pub(crate) struct Stage<'a> {
     pub(crate) name: &'static str,
     pub(crate) key: String,
+    /// The keys of the stages it consumes, as its key names them.
+    pub(crate) upstream: Vec<String>,
     pub(crate) dir: PathBuf,
     pub(crate) epochs: usize,
     pub(crate) batches: usize,

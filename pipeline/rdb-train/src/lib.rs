@@ -267,36 +267,34 @@ pub fn plan_fold(fold: &str, config: &TrainConfig, paths: &TrainPaths) -> Result
     let (train, test) = (run.train_scenes(), std::slice::from_ref(run.test()));
     let train_both = [tables(train, "frames"), tables(train, "agents")].concat();
     let mut units = Vec::new();
-    let mut add = |st: &cache::Stage, upstream: &[&str], inputs: Vec<PathBuf>| {
+    let mut add = |st: &cache::Stage, inputs: Vec<PathBuf>| {
         units.push(Unit {
             kind: UnitKind::Train,
             fold: fold.to_string(),
             stage: st.name.to_string(),
             key: st.key.clone(),
-            upstream: upstream.iter().map(|k| (*k).to_string()).collect(),
+            upstream: st.upstream.clone(),
             inputs,
             outputs: vec![st.dir.clone()],
             done: cache::will_reuse(st, false),
         });
     };
     let r = run.r_stage();
-    add(&r, &[], tables(train, "frames"));
+    add(&r, tables(train, "frames"));
     let adapt = run.r_adapt_stage(&r.key);
-    add(&adapt, &[&r.key], tables(test, "frames"));
+    add(&adapt, tables(test, "frames"));
     let d = run.d_plan(&r.key, &adapt.key);
-    let mut d_up = vec![r.key.as_str()];
     let mut d_inputs = train_both.clone();
     if config.d_test_frames {
-        d_up.push(&adapt.key);
         d_inputs.extend(tables(test, "frames"));
     }
-    add(&d.stage, &d_up, d_inputs);
+    add(&d.stage, d_inputs);
     for b in run.b_plans(&r.key, &d.stage.key)? {
-        add(&b.stage, &[&r.key, &d.stage.key], train_both.clone());
+        add(&b.stage, train_both.clone());
     }
     if config.d_adapt.epochs > 0 {
         let da = run.d_adapt_stage(&d.stage.key, &adapt.key);
-        add(&da, &[&d.stage.key, &adapt.key], tables(test, "frames"));
+        add(&da, tables(test, "frames"));
     }
     Ok(units)
 }
@@ -403,6 +401,7 @@ impl<'a> FoldRun<'a> {
             name,
             dir: cache::Stage::dir_for(&self.paths.checkpoints, self.fold, name, &hash),
             key: hash,
+            upstream: key.upstream.iter().map(|k| (*k).to_string()).collect(),
             epochs,
             batches,
             config_toml: format!(
