@@ -56,6 +56,10 @@ robot *args="":
     {{rdb}} train --task robot --fold robot_acw {{args}}
     {{rdb}} report --task robot --fold robot_acw {{args}}
 
+# The stages as Ray tasks on a cluster or local nodes (`pip install ./scale` first; docs/scale.md): just scale run --local-nodes 2
+scale *args="":
+    rdb-scale {{args}}
+
 # The transfer experiment (the paper's Table III), crowd to robot and robot to crowd; trains what it needs.
 transfer *args="":
     {{rdb}} transfer {{args}}
@@ -83,6 +87,7 @@ test:
     PATH="$PWD/.venv/bin:$PATH" cargo test --workspace
     {{just_executable()}} ingest
     .venv/bin/python -m pytest -q tests/interop
+    .venv/bin/python -m pytest -q -p no:cacheprovider scale/tests
 
 # Formatting and lints, as CI would want them.
 lint:

@@ -183,13 +183,24 @@ fn final_weights(checkpoints: &Path, stage: &str) -> String {
     digests.last().unwrap().as_str().unwrap().to_string()
 }
 
-/// The units of `rdb train --plan`: (stage, key, upstream keys, done).
+/// The stage units of `rdb train --plan`: (stage, key, upstream keys,
+/// done); the last unit, which writes the contract, must need them all.
 fn plan(tables: &Path, checkpoints: &Path) -> Vec<(String, String, Vec<String>, bool)> {
     let out = ok(&train_args(tables, checkpoints, &["--plan"]));
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    v["units"]
-        .as_array()
-        .unwrap()
+    let units = v["units"].as_array().unwrap();
+    let (contract, stages) = units.split_last().unwrap();
+    assert_eq!(contract["name"], "zara01/contract");
+    let keys: Vec<&serde_json::Value> = stages.iter().map(|u| &u["key"]).collect();
+    assert_eq!(
+        contract["upstream"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .collect::<Vec<_>>(),
+        keys
+    );
+    stages
         .iter()
         .map(|u| {
             let up = u["upstream"].as_array().unwrap();
@@ -431,4 +442,54 @@ fn a_non_finite_loss_names_stage_epoch_and_batch_and_keeps_checkpoints() {
         s(&ck),
     ]);
     assert!(err.contains("fold \"nowhere\""), "{err}");
+}
+
+/// One stage at a time, as a scheduler runs a plan's units: a stage whose
+/// upstream is not trained fails in one line; each unit's arguments train
+/// exactly its stage; the stages so trained equal a whole run's.
+#[test]
+fn train_stage_trains_one_planned_unit_after_its_upstream() {
+    let tmp = tempfile::tempdir().unwrap();
+    let tables = copy_tables(tmp.path());
+    let ck = tmp.path().join("ck");
+    let err = super::fails(&train_args(&tables, &ck, &["--stage", "d"]));
+    assert!(err.contains("stage d needs [\"r\"] trained first"), "{err}");
+    let err = super::fails(&train_args(&tables, &ck, &["--stage", "b_s"]));
+    assert!(err.contains("has no stage \"b_s\""), "{err}");
+    let out = ok(&train_args(&tables, &ck, &["--plan"]));
+    let units: serde_json::Value = serde_json::from_str(&out).unwrap();
+    for u in units["units"].as_array().unwrap() {
+        let args: Vec<String> = u["args"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a.as_str().unwrap().to_string())
+            .collect();
+        let out = super::ok_owned(&args);
+        if let Some(stage) = u["stage"].as_str() {
+            assert_eq!(outcome(&out, stage), "trained", "{stage}: {out}");
+            let trained = out
+                .lines()
+                .filter(|l| l.split_whitespace().nth(1) == Some("trained"));
+            assert_eq!(trained.count(), 1, "only {stage} trains: {out}");
+        } else {
+            assert_eq!(
+                outcomes(&out),
+                ["cached"; 4],
+                "the contract unit trains nothing"
+            );
+        }
+    }
+    assert!(plan(&tables, &ck).iter().all(|u| u.3));
+    let whole = tmp.path().join("whole");
+    train(&tables, &whole, &[]);
+    for stage in ["r", "r_adapt", "d", "b"] {
+        assert_eq!(
+            final_weights(&ck, stage),
+            final_weights(&whole, stage),
+            "{stage}"
+        );
+    }
+    let contract = |root: &Path| std::fs::read(root.join("zara01/fold.json")).unwrap();
+    assert!(contract(&ck) == contract(&whole), "the same contract");
 }

@@ -47,6 +47,7 @@ pub fn bench_report(config: &ReportBenchConfig) -> Result<ReportBench, Error> {
     let paths = rdb_report::ReportPaths {
         tables: config.tables.clone(),
         checkpoints: config.checkpoints.clone(),
+        contract: None,
         logs: config.logs.clone(),
         manifest: config.manifest.clone(),
         out: out.path().join("bench"),

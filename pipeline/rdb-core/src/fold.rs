@@ -19,6 +19,13 @@ pub const FOLD_FILE_VERSION: u32 = 1;
 pub enum Contract<'a> {
     /// The whole fold, R to B (`fold.json`): what `rdb report` reads.
     Fold,
+    /// The whole fold under a name (`fold-<name>.json`), so that the
+    /// configs of a sweep that share a checkpoint root (and so their common
+    /// stages) each keep their own contract.
+    Named {
+        /// The config's name in the sweep.
+        name: &'a str,
+    },
     /// Only the scene modules R, R adapted and D, trained with D conditioned
     /// as named (`scene-modules-<condition>.json`): what the transfer
     /// experiment takes from its target task.
@@ -28,12 +35,18 @@ pub enum Contract<'a> {
     },
 }
 
-impl Contract<'_> {
+impl<'a> Contract<'a> {
+    /// The whole fold's contract: named, or `fold.json`.
+    pub fn whole(name: Option<&'a str>) -> Self {
+        name.map_or(Self::Fold, |name| Self::Named { name })
+    }
+
     /// The contract's file under the checkpoint root.
     pub fn path(self, checkpoints: &Path, fold: &str) -> PathBuf {
         let dir = checkpoints.join(fold);
         match self {
             Self::Fold => dir.join("fold.json"),
+            Self::Named { name } => dir.join(format!("fold-{name}.json")),
             Self::SceneModules { condition } => dir.join(format!("scene-modules-{condition}.json")),
         }
     }

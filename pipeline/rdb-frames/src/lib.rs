@@ -13,6 +13,7 @@ use std::time::Instant;
 use fast_image_resize as fir;
 use image::RgbImage;
 use rayon::prelude::*;
+use rdb_core::plan::{Unit, UnitKind};
 use rdb_core::tables::{self, AgentRow, FRAME_SIDE, FrameRow};
 use rdb_log::SceneLog;
 
@@ -135,7 +136,49 @@ pub fn table_paths(out_dir: &Path, name: &str) -> (PathBuf, PathBuf) {
     )
 }
 
-/// Builds both tables of one scene log.
+/// Bump when the tables of the same log and settings change, so that the
+/// tables written before are planned again.
+const FRAMES_CODE_VERSION: u32 = 1;
+
+/// The content key of a log's tables: the log's SHA-256, the CLAHE
+/// settings and this code's version.
+fn frames_key(log_path: &Path, config: &FramesConfig) -> Result<String> {
+    let c = config.clahe;
+    Ok(rdb_core::plan::key_of(&serde_json::json!({
+        "unit": "frames",
+        "code_version": FRAMES_CODE_VERSION,
+        "log_sha256": rdb_core::sha256_file(log_path)?,
+        "clahe": { "clip_limit": c.clip_limit, "tiles": [c.tiles.0, c.tiles.1] },
+    })))
+}
+
+/// The unit of work `rdb frames --plan` prints for one log; `args` run it.
+pub fn plan_log(
+    log_path: &Path,
+    out_dir: &Path,
+    config: &FramesConfig,
+    args: Vec<String>,
+) -> Result<Unit> {
+    let name = SceneLog::open(log_path)?.meta().name.clone();
+    let (frames, agents) = table_paths(out_dir, &name);
+    let key = frames_key(log_path, config)?;
+    let outputs = vec![frames, agents];
+    Ok(Unit {
+        kind: UnitKind::Frames,
+        name,
+        fold: None,
+        stage: None,
+        done: rdb_core::plan::is_done(&outputs, &key),
+        key,
+        upstream: Vec::new(),
+        inputs: vec![log_path.to_path_buf()],
+        outputs,
+        args,
+    })
+}
+
+/// Builds both tables of one scene log, then stamps them with their key
+/// (see [`rdb_core::plan`]).
 pub fn build_tables(
     log_path: &Path,
     out_dir: &Path,
@@ -189,6 +232,7 @@ pub fn build_tables(
     let (frames_path, agents_path) = table_paths(out_dir, &name);
     tables::write_frames(&frames_path, &name, &frames)?;
     tables::write_agents(&agents_path, &name, &agents)?;
+    rdb_core::plan::write_stamp(&frames_path, &frames_key(log_path, config)?)?;
     Ok(FramesSummary {
         name,
         frames: frames.len(),

@@ -18,6 +18,7 @@ use std::time::Instant;
 
 use image::RgbImage;
 use rayon::prelude::*;
+use rdb_core::plan::{Unit, UnitKind};
 use rdb_core::{
     AgentState, AgentStates, FramesSource, Manifest, Protocol, RecordingEntry, SceneEntry,
     SceneMeta,
@@ -29,6 +30,10 @@ pub use plot::draw_trajectories;
 pub use render::{JPEG_QUALITY, encode_jpeg, render_frame};
 pub use robot::{GRIPPER_ID, RecordingTopics};
 pub use scene_dir::{SceneConfig, SceneOverrides, SceneSource};
+
+/// Bump when ingest writes other bytes for the same inputs, so that the
+/// logs it wrote before are planned again.
+const INGEST_CODE_VERSION: u32 = 1;
 
 /// Where ingest writes.
 #[derive(Debug, Clone)]
@@ -316,8 +321,87 @@ impl Job {
         }
     }
 
-    /// Runs it.
+    /// Runs it, then stamps its log with its key (see [`rdb_core::plan`]).
     pub fn run(&self, outputs: &IngestOutputs) -> Result<IngestSummary> {
+        let summary = self.ingest(outputs)?;
+        rdb_core::plan::write_stamp(&summary.log, &self.key()?)?;
+        Ok(summary)
+    }
+
+    /// The files it reads: a scene folder's files (its annotations, reference
+    /// frame, homography, scene.toml), or the recording.
+    pub fn inputs(&self) -> Result<Vec<PathBuf>> {
+        match self {
+            Job::Scene(s) => {
+                let entries = std::fs::read_dir(&s.dir).map_err(|e| rdb_core::Error::Io {
+                    op: "list",
+                    path: s.dir.clone(),
+                    source: e,
+                })?;
+                let mut files: Vec<PathBuf> = entries
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|p| p.is_file())
+                    .collect();
+                files.sort();
+                Ok(files)
+            }
+            Job::Recording(r) => Ok(vec![r.path.clone()]),
+        }
+    }
+
+    /// The files it writes: the scene log first, then its picture.
+    pub fn outputs(&self, outputs: &IngestOutputs) -> Vec<PathBuf> {
+        let name = self.name();
+        vec![
+            outputs.logs.join(format!("{name}.mcap")),
+            outputs.pictures.join(format!("{name}.png")),
+        ]
+    }
+
+    /// Its content key: the entry's settings, this code's version and the
+    /// SHA-256 of every file it reads. The same key makes the same log.
+    pub fn key(&self) -> Result<String> {
+        let entry = match self {
+            Job::Scene(s) => serde_json::json!({
+                "scene": s.name, "annotation": s.annotation, "protocol": s.protocol,
+            }),
+            Job::Recording(r) => serde_json::json!({
+                "recording": r.name, "protocol": r.protocol,
+                "camera_topic": r.camera_topic, "position_topic": r.position_topic,
+            }),
+        };
+        let files = self
+            .inputs()?
+            .iter()
+            .map(|p| {
+                let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
+                Ok((name.unwrap_or_default(), rdb_core::sha256_file(p)?))
+            })
+            .collect::<Result<std::collections::BTreeMap<_, _>>>()?;
+        Ok(rdb_core::plan::key_of(&serde_json::json!({
+            "unit": "ingest", "code_version": INGEST_CODE_VERSION, "entry": entry, "files": files,
+        })))
+    }
+
+    /// The unit of work `rdb ingest --plan` prints for it; `args` run it.
+    pub fn unit(&self, outputs: &IngestOutputs, args: Vec<String>) -> Result<Unit> {
+        let key = self.key()?;
+        let written = self.outputs(outputs);
+        Ok(Unit {
+            kind: UnitKind::Ingest,
+            name: self.name().to_string(),
+            fold: None,
+            stage: None,
+            done: rdb_core::plan::is_done(&written, &key),
+            key,
+            upstream: Vec::new(),
+            inputs: self.inputs()?,
+            outputs: written,
+            args,
+        })
+    }
+
+    fn ingest(&self, outputs: &IngestOutputs) -> Result<IngestSummary> {
         match self {
             Job::Scene(s) => {
                 let overrides = SceneOverrides {

@@ -121,7 +121,7 @@ pub fn write_documents(out: &Path) -> Result<()> {
     }
     write_text(&out.join("report.md"), &markdown(&doc))?;
     write_text(&out.join("report.html"), &html(&doc, out))?;
-    Ok(())
+    crate::plan::stamp_documents(out)
 }
 
 /// What every section of the folds' part of the report reads.

@@ -9,6 +9,7 @@
 
 mod document;
 mod figures;
+pub mod plan;
 mod predict;
 mod results;
 mod review;
@@ -81,12 +82,22 @@ pub struct ReportPaths {
     pub tables: PathBuf,
     /// The checkpoint root training wrote (`checkpoints`): read, never written.
     pub checkpoints: PathBuf,
+    /// The name of the folds' contracts (`fold-<name>.json`); none reads
+    /// `fold.json`.
+    pub contract: Option<String>,
     /// The scene logs (`recordings/mcap`).
     pub logs: PathBuf,
     /// The manifest naming each benchmark log's test set (`recordings/manifest.toml`).
     pub manifest: PathBuf,
     /// The run's output folder (`reports/<run>`).
     pub out: PathBuf,
+}
+
+impl ReportPaths {
+    /// The fold's contract file.
+    pub fn contract_path(&self, fold: &str) -> PathBuf {
+        Contract::whole(self.contract.as_deref()).path(&self.checkpoints, fold)
+    }
 }
 
 /// Receives progress (the CLI draws bars from it).
@@ -445,7 +456,8 @@ pub fn report_fold(
             None => phases.push((name.to_string(), seconds)),
         }
     };
-    let contract = open_fold(fold, config, &paths.checkpoints)?;
+    let contract = open_fold(fold, config, paths)?;
+    let key = plan::fold_key(fold, config, paths)?;
     let trained = contract.load()?;
     lap("load checkpoints", &mut phases);
     let models = &trained;
@@ -588,6 +600,7 @@ pub fn report_fold(
     results.seconds = started.elapsed().as_secs_f64();
     rdb_core::scores::write_scores(&results::scores_path(&paths.out, fold), &score_rows)?;
     results.save(&paths.out)?;
+    rdb_core::plan::write_stamp(&FoldResults::path(&paths.out, fold), &key)?;
     write_documents(&paths.out)?;
     Ok(results)
 }
@@ -595,7 +608,7 @@ pub fn report_fold(
 /// The fold's contract, checked against the settings of this report: a
 /// fold that is not a scene of the config, was never trained, or trained
 /// with other settings fails here, before anything is read or written.
-fn open_fold(fold: &str, config: &TrainConfig, checkpoints: &Path) -> Result<FoldContract> {
+fn open_fold(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Result<FoldContract> {
     if !config.scenes.iter().any(|s| s == fold) {
         return Err(Error::Data(format!(
             "fold {fold:?} is not one of the scenes {:?}",
@@ -603,7 +616,7 @@ fn open_fold(fold: &str, config: &TrainConfig, checkpoints: &Path) -> Result<Fol
         )));
     }
     Ok(FoldContract::open(
-        &Contract::Fold.path(checkpoints, fold),
+        &paths.contract_path(fold),
         fold,
         config,
     )?)

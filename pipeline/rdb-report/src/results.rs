@@ -79,7 +79,8 @@ impl FoldResults {
             .insert(horizon, score);
     }
 
-    fn path(out: &Path, fold: &str) -> std::path::PathBuf {
+    /// `folds/<fold>.json`, the file a fold's report is stamped on.
+    pub(crate) fn path(out: &Path, fold: &str) -> std::path::PathBuf {
         out.join("folds").join(format!("{fold}.json"))
     }
 

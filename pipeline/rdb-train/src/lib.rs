@@ -50,6 +50,18 @@ pub enum Error {
         /// What failed.
         message: String,
     },
+    /// `--stage` was asked of a stage whose upstream stages are not trained.
+    #[error(
+        "fold {fold}: stage {stage} needs {missing:?} trained first (`rdb train --fold {fold} --stage NAME`, or the whole fold)"
+    )]
+    UpstreamNotDone {
+        /// The fold.
+        fold: String,
+        /// The stage asked for.
+        stage: String,
+        /// Its upstream stages that are not done, in training order.
+        missing: Vec<String>,
+    },
     /// The config is invalid.
     #[error("config: {0}")]
     Config(String),
@@ -161,6 +173,9 @@ pub struct TrainPaths {
     pub tables: PathBuf,
     /// The checkpoint root (`checkpoints`).
     pub checkpoints: PathBuf,
+    /// The name of the fold's contract (`fold-<name>.json`); none writes
+    /// `fold.json`.
+    pub contract: Option<String>,
 }
 
 /// What a fold's run did, stage by stage, and the modules it ended with.
@@ -215,7 +230,7 @@ fn train(
     } else {
         Vec::new()
     };
-    let mut latents = run.latents(&r.module, &r_adapted.module, &d_plan, &b_plans)?;
+    let mut latents = run.latents(&r.module, Some(&r_adapted.module), &d_plan, &b_plans)?;
     let d = run.d(&d_plan, &latents, &mut reports)?;
     let d_valid = d.module.valid();
     let bs = run.bs(b_plans, &d_valid, &latents, &mut reports)?;
@@ -225,7 +240,7 @@ fn train(
         d_valid
     };
     let contract = if with_b {
-        Contract::Fold
+        Contract::whole(paths.contract.as_deref())
     } else {
         Contract::SceneModules {
             condition: &config.d.condition,
@@ -270,12 +285,15 @@ pub fn plan_fold(fold: &str, config: &TrainConfig, paths: &TrainPaths) -> Result
     let mut add = |st: &cache::Stage, inputs: Vec<PathBuf>| {
         units.push(Unit {
             kind: UnitKind::Train,
-            fold: fold.to_string(),
-            stage: st.name.to_string(),
+            name: format!("{fold}/{}", st.name),
+            fold: Some(fold.to_string()),
+            stage: Some(st.name.to_string()),
             key: st.key.clone(),
             upstream: st.upstream.clone(),
             inputs,
             outputs: vec![st.dir.clone()],
+            // The command that plans knows its own settings: it fills these.
+            args: Vec::new(),
             done: cache::will_reuse(st, false),
         });
     };
@@ -296,7 +314,84 @@ pub fn plan_fold(fold: &str, config: &TrainConfig, paths: &TrainPaths) -> Result
         let da = run.d_adapt_stage(&d.stage.key, &adapt.key);
         add(&da, tables(test, "frames"));
     }
+    units.push(contract_unit(fold, paths, &units));
     Ok(units)
+}
+
+/// The unit that writes the fold's contract (`fold.json`) once every stage
+/// is trained: `rdb train --fold F`, which then trains nothing. It is done
+/// when the contract names exactly the planned stages' keys.
+fn contract_unit(fold: &str, paths: &TrainPaths, stages: &[Unit]) -> Unit {
+    let keys: Vec<String> = stages.iter().map(|u| u.key.clone()).collect();
+    let path = Contract::whole(paths.contract.as_deref()).path(&paths.checkpoints, fold);
+    let done =
+        FoldFile::load(&path, fold).is_ok_and(|f| f.stages.iter().map(|s| &s.key).eq(keys.iter()));
+    Unit {
+        kind: UnitKind::Train,
+        name: format!("{fold}/contract"),
+        fold: Some(fold.to_string()),
+        stage: None,
+        key: rdb_core::plan::key_of(&serde_json::json!({ "contract": fold, "stages": keys })),
+        upstream: keys,
+        inputs: stages.iter().flat_map(|u| u.outputs.clone()).collect(),
+        outputs: vec![path],
+        args: Vec::new(),
+        done,
+    }
+}
+
+/// Trains one stage of the fold, named as its checkpoint folder is (`r`,
+/// `r_adapt`, `d`, `b_s_l`, `d_adapt`...), once its upstream stages are
+/// trained: what one unit of `rdb train --plan` runs. The stages upstream
+/// are loaded, not trained; the contract is left to the whole fold's run.
+pub fn train_stage(
+    fold: &str,
+    config: &TrainConfig,
+    paths: &TrainPaths,
+    stage: &str,
+    reporter: &dyn Reporter,
+) -> Result<Vec<StageReport>> {
+    let units = plan_fold(fold, config, paths)?;
+    let stages: Vec<&Unit> = units.iter().filter(|u| u.stage.is_some()).collect();
+    let Some(unit) = stages.iter().find(|u| u.stage.as_deref() == Some(stage)) else {
+        let names: Vec<&str> = stages.iter().filter_map(|u| u.stage.as_deref()).collect();
+        return Err(Error::Config(format!(
+            "fold {fold} has no stage {stage:?}; its stages are {names:?}"
+        )));
+    };
+    let missing: Vec<String> = stages
+        .iter()
+        .filter(|u| !u.done && upstream_of(&stages, unit).contains(&u.key.as_str()))
+        .filter_map(|u| u.stage.clone())
+        .collect();
+    if !missing.is_empty() {
+        return Err(Error::UpstreamNotDone {
+            fold: fold.to_string(),
+            stage: stage.to_string(),
+            missing,
+        });
+    }
+    let run = FoldRun::new(fold, config, paths, None, reporter)?;
+    let mut reports = Vec::new();
+    run.until(stage, &mut reports)?;
+    Ok(reports.into_iter().map(|(_, _, r)| r).collect())
+}
+
+/// Every key `unit` needs, directly or through its upstream units.
+fn upstream_of<'u>(units: &[&'u Unit], unit: &'u Unit) -> Vec<&'u str> {
+    let mut keys: Vec<&str> = unit.upstream.iter().map(String::as_str).collect();
+    let mut i = 0;
+    while i < keys.len() {
+        if let Some(u) = units.iter().find(|u| u.key == keys[i]) {
+            for k in &u.upstream {
+                if !keys.contains(&k.as_str()) {
+                    keys.push(k);
+                }
+            }
+        }
+        i += 1;
+    }
+    keys
 }
 
 /// One fold's training in progress: what every stage reads. Each stage is
@@ -428,6 +523,46 @@ impl<'a> FoldRun<'a> {
         cache::will_reuse(stage, self.forced(s))
     }
 
+    /// Runs `stage` and the stages upstream of it, and no other: upstream
+    /// stages are reused (the caller checked they are done), so that units
+    /// running side by side never write the same stage.
+    fn until(&self, stage: &str, reports: &mut Vec<Reported>) -> Result<()> {
+        let r = self.r(reports)?;
+        if stage == Stage::R.name() {
+            return Ok(());
+        }
+        // D reads R adapted only when it trains on the test frames too.
+        let needs_adapted = [Stage::RAdapt.name(), Stage::DAdapt.name()].contains(&stage)
+            || self.config.d_test_frames;
+        let adapted = if needs_adapted {
+            Some(self.r_adapt(&r, reports)?)
+        } else {
+            None
+        };
+        if stage == Stage::RAdapt.name() {
+            return Ok(());
+        }
+        let adapt_key = match &adapted {
+            Some(a) => a.key.clone(),
+            None => self.r_adapt_stage(&r.key).key,
+        };
+        let d_plan = self.d_plan(&r.key, &adapt_key);
+        let b_plans: Vec<BPlan> = self
+            .b_plans(&r.key, &d_plan.stage.key)?
+            .into_iter()
+            .filter(|b| b.stage.name == stage)
+            .collect();
+        let adapted_r = adapted.as_ref().map(|a| &a.module);
+        let mut latents = self.latents(&r.module, adapted_r, &d_plan, &b_plans)?;
+        let d = self.d(&d_plan, &latents, reports)?;
+        if !b_plans.is_empty() {
+            self.bs(b_plans, &d.module.valid(), &latents, reports)?;
+        } else if let (true, Some(adapted)) = (stage == Stage::DAdapt.name(), &adapted) {
+            self.d_adapt(d, adapted, &mut latents, reports)?;
+        }
+        Ok(())
+    }
+
     /// R's stage: on the training scenes' frames.
     fn r_stage(&self) -> cache::Stage<'a> {
         let config = self.config;
@@ -555,7 +690,7 @@ impl<'a> FoldRun<'a> {
     fn latents(
         &self,
         r: &InfoVae,
-        r_adapted: &InfoVae,
+        r_adapted: Option<&InfoVae>,
         d: &DPlan,
         bs: &[BPlan],
     ) -> Result<Vec<Vec<Vec<f32>>>> {
@@ -568,7 +703,7 @@ impl<'a> FoldRun<'a> {
                 latents.push(encode_all(&r, &s.images, &self.plain)?);
             }
         }
-        if self.config.d_test_frames && d_trains {
+        if let (true, Some(r_adapted)) = (self.config.d_test_frames && d_trains, r_adapted) {
             let frames = &self.test().images[..self.adapt_n()];
             latents.push(encode_all(r_adapted, frames, &self.plain)?);
         }

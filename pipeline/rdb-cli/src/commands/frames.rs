@@ -19,6 +19,10 @@ pub(crate) struct FramesCommand {
     out: PathBuf,
     #[command(flatten)]
     clahe: ClaheArgs,
+    /// Print, as JSON (`schemas/rdb.Plan.json`), one unit per log: key,
+    /// inputs, outputs, done; build nothing.
+    #[arg(long)]
+    plan: bool,
 }
 
 impl FramesCommand {
@@ -41,6 +45,18 @@ impl FramesCommand {
             logs.sort();
         }
         anyhow::ensure!(!logs.is_empty(), "no scene logs in {}", self.logs.display());
+        if self.plan {
+            let units = logs
+                .iter()
+                .map(|log| {
+                    rdb_frames::plan_log(log, &self.out, &config, self.unit_args(log))
+                        .with_context(|| format!("planning tables of {}", log.display()))
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let plan = rdb_core::plan::Plan { units };
+            println!("{}", serde_json::to_string_pretty(&plan)?);
+            return Ok(());
+        }
         let progress = bar(logs.len(), "frames");
         let started = std::time::Instant::now();
         let results: Vec<anyhow::Result<rdb_frames::FramesSummary>> = logs
@@ -83,5 +99,15 @@ impl FramesCommand {
             return Err(e);
         }
         Ok(())
+    }
+}
+
+impl FramesCommand {
+    /// The `rdb` arguments that build the tables of the one log `log`.
+    fn unit_args(&self, log: &std::path::Path) -> Vec<String> {
+        let mut args = vec!["frames".to_string(), log.display().to_string()];
+        args.extend(["--out".into(), self.out.display().to_string()]);
+        args.extend(self.clahe.args());
+        args
     }
 }

@@ -43,6 +43,13 @@ pub(crate) struct IngestCommand {
     /// Folder of trajectory pictures.
     #[arg(long, default_value = "reports/ingest")]
     pictures: PathBuf,
+    /// Ingest only these entries of the manifest (repeatable).
+    #[arg(long, conflicts_with_all = ["scene_dir", "recording"])]
+    entry: Vec<String>,
+    /// Print, as JSON (`schemas/rdb.Plan.json`), one unit per manifest
+    /// entry: key, inputs, outputs, done; ingest nothing.
+    #[arg(long, conflicts_with_all = ["scene_dir", "recording"])]
+    plan: bool,
 }
 
 impl IngestCommand {
@@ -77,11 +84,20 @@ impl IngestCommand {
                     protocol: self.protocol,
                 })]
             }
-            _ => rdb_ingest::jobs(
-                &Manifest::load(&self.manifest)
-                    .with_context(|| format!("reading manifest {}", self.manifest.display()))?,
-            ),
+            _ => self.manifest_jobs()?,
         };
+        if self.plan {
+            let units = jobs
+                .iter()
+                .map(|job| {
+                    job.unit(&outputs, self.unit_args(job.name()))
+                        .with_context(|| format!("planning {}", describe(job)))
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let plan = rdb_core::plan::Plan { units };
+            println!("{}", serde_json::to_string_pretty(&plan)?);
+            return Ok(());
+        }
         let progress = bar(jobs.len(), "ingest");
         let started = std::time::Instant::now();
         let results: Vec<anyhow::Result<IngestSummary>> = jobs
@@ -114,6 +130,46 @@ impl IngestCommand {
             return Err(first);
         }
         Ok(())
+    }
+}
+
+impl IngestCommand {
+    /// The manifest's jobs, or the entries asked for with `--entry`.
+    fn manifest_jobs(&self) -> anyhow::Result<Vec<Job>> {
+        let manifest = Manifest::load(&self.manifest)
+            .with_context(|| format!("reading manifest {}", self.manifest.display()))?;
+        let mut jobs = rdb_ingest::jobs(&manifest);
+        if !self.entry.is_empty() {
+            if let Some(unknown) = self
+                .entry
+                .iter()
+                .find(|e| jobs.iter().all(|j| j.name() != *e))
+            {
+                anyhow::bail!(
+                    "manifest {} has no entry {unknown:?}",
+                    self.manifest.display()
+                );
+            }
+            jobs.retain(|j| self.entry.iter().any(|e| e == j.name()));
+        }
+        Ok(jobs)
+    }
+
+    /// The `rdb` arguments that ingest the one entry `name`.
+    fn unit_args(&self, name: &str) -> Vec<String> {
+        [
+            "ingest",
+            "--manifest",
+            &self.manifest.display().to_string(),
+            "--entry",
+            name,
+            "--logs",
+            &self.logs.display().to_string(),
+            "--pictures",
+            &self.pictures.display().to_string(),
+        ]
+        .map(String::from)
+        .to_vec()
     }
 }
 

@@ -76,4 +76,14 @@ impl ClaheArgs {
             tiles: (self.tiles, self.tiles),
         })
     }
+
+    /// The same settings as arguments, for a unit of a plan.
+    fn args(&self) -> Vec<String> {
+        vec![
+            "--clip-limit".into(),
+            self.clip_limit.to_string(),
+            "--tiles".into(),
+            self.tiles.to_string(),
+        ]
+    }
 }

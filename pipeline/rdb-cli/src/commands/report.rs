@@ -1,7 +1,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use rdb_core::{Contract, Task, TrainConfig};
+use rdb_core::{Task, TrainConfig};
 use rdb_report::ReportPaths;
 
 use crate::progress::{StageBars, print_table};
@@ -21,6 +21,11 @@ pub(crate) struct ReportCommand {
     /// Only rebuild metrics.json, report.md/html and the run-wide figures from the run's fold files.
     #[arg(long)]
     documents_only: bool,
+    /// Print, as JSON (`schemas/rdb.Plan.json`), one unit per fold and one
+    /// that merges the documents: key, upstream, inputs, outputs, done;
+    /// report nothing.
+    #[arg(long, conflicts_with = "documents_only")]
+    plan: bool,
     #[command(flatten)]
     inputs: ReportInputs,
 }
@@ -56,6 +61,10 @@ pub(crate) struct DataArgs {
     /// Checkpoint root, as `rdb train` wrote it (read only).
     #[arg(long, default_value = "checkpoints")]
     pub(crate) checkpoints: PathBuf,
+    /// Read the folds' contracts `fold-<NAME>.json` (as `rdb train
+    /// --contract NAME` wrote them) instead of `fold.json`.
+    #[arg(long, value_name = "NAME")]
+    pub(crate) contract: Option<String>,
 }
 
 impl DataArgs {
@@ -64,6 +73,7 @@ impl DataArgs {
         ReportPaths {
             tables: self.tables.clone(),
             checkpoints: self.checkpoints.clone(),
+            contract: self.contract.clone(),
             logs: self.logs.clone(),
             manifest: self.manifest.clone(),
             out,
@@ -72,6 +82,30 @@ impl DataArgs {
 }
 
 impl ReportInputs {
+    /// The same inputs as arguments, for a unit of a plan.
+    fn args(&self) -> Vec<String> {
+        let mut args = vec!["--task".to_string(), self.task.clone()];
+        if let Some(c) = &self.config {
+            args.extend(["--config".into(), c.display().to_string()]);
+        }
+        for s in &self.sets {
+            args.extend(["--set".into(), s.clone()]);
+        }
+        let d = &self.data;
+        for (flag, path) in [
+            ("--tables", &d.tables),
+            ("--logs", &d.logs),
+            ("--manifest", &d.manifest),
+            ("--checkpoints", &d.checkpoints),
+        ] {
+            args.extend([flag.to_string(), path.display().to_string()]);
+        }
+        if let Some(c) = &d.contract {
+            args.extend(["--contract".into(), c.clone()]);
+        }
+        args
+    }
+
     /// The resolved config.
     pub(crate) fn config(&self) -> anyhow::Result<TrainConfig> {
         TrainConfig::load(Task::parse(&self.task)?, self.config.as_deref(), &self.sets)
@@ -80,6 +114,43 @@ impl ReportInputs {
 }
 
 impl ReportCommand {
+    /// Prints the plan: one unit per fold, then the documents' unit.
+    fn print_plan(
+        &self,
+        folds: &[String],
+        config: &TrainConfig,
+        paths: &rdb_report::ReportPaths,
+    ) -> anyhow::Result<()> {
+        let mut units = Vec::new();
+        for fold in folds {
+            let mut u = rdb_report::plan::fold_unit(fold, config, paths)
+                .with_context(|| format!("planning the report of fold {fold}"))?;
+            u.args = self.unit_args(Some(fold));
+            units.push(u);
+        }
+        let mut docs = rdb_report::plan::documents_unit(&paths.out, &units)
+            .context("planning the run's documents")?;
+        docs.args = self.unit_args(None);
+        units.push(docs);
+        let plan = rdb_core::plan::Plan { units };
+        println!("{}", serde_json::to_string_pretty(&plan)?);
+        Ok(())
+    }
+
+    /// The `rdb` arguments that report one fold, or (no fold) that merge
+    /// the run's documents.
+    fn unit_args(&self, fold: Option<&str>) -> Vec<String> {
+        let mut args: Vec<String> = ["report", "--run", &self.run].map(String::from).to_vec();
+        args.extend(["--reports".into(), self.reports.display().to_string()]);
+        let Some(fold) = fold else {
+            args.push("--documents-only".into());
+            return args;
+        };
+        args.extend(["--fold".into(), fold.to_string()]);
+        args.extend(self.inputs.args());
+        args
+    }
+
     pub(crate) fn run(self) -> anyhow::Result<()> {
         if self.documents_only {
             let out = self.reports.join(&self.run);
@@ -89,15 +160,12 @@ impl ReportCommand {
             return Ok(());
         }
         let config = self.inputs.config()?;
+        let paths = self.inputs.data.paths(self.reports.join(&self.run));
         let folds: Vec<String> = match self.fold.as_slice() {
             [] => config
                 .scenes
                 .iter()
-                .filter(|s| {
-                    Contract::Fold
-                        .path(&self.inputs.data.checkpoints, s)
-                        .is_file()
-                })
+                .filter(|s| paths.contract_path(s).is_file())
                 .cloned()
                 .collect(),
             [all] if all == "all" => config.scenes.clone(),
@@ -108,7 +176,9 @@ impl ReportCommand {
             "no trained fold under {} (run `just train` first, or pass --fold)",
             self.inputs.data.checkpoints.display()
         );
-        let paths = self.inputs.data.paths(self.reports.join(&self.run));
+        if self.plan {
+            return self.print_plan(&folds, &config, &paths);
+        }
         let mut rows = Vec::new();
         let best = format!("rdb@best{}", config.eval.samples);
         for fold in &folds {

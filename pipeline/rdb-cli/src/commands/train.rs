@@ -34,13 +34,21 @@ pub(crate) struct TrainCommand {
     /// training scene, say, to compare).
     #[arg(long)]
     score_scene: Option<String>,
+    /// Name the fold's contract `fold-<NAME>.json` instead of `fold.json`:
+    /// a sweep's configs share the checkpoint root, each with its own.
+    #[arg(long, value_name = "NAME")]
+    contract: Option<String>,
     /// Print the resolved config and exit.
     #[arg(long)]
     print_config: bool,
     /// Print, as JSON (`schemas/rdb.Plan.json`), the stages this run would
     /// train: key, upstream keys, inputs, outputs, done; train nothing.
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["stage", "force"])]
     plan: bool,
+    /// Train only this stage of the fold (`r`, `r_adapt`, `d`, `b_s_l`,
+    /// ... as `--plan` names them), whose upstream stages must be trained.
+    #[arg(long, conflicts_with = "force")]
+    stage: Option<String>,
 }
 
 impl TrainCommand {
@@ -55,6 +63,7 @@ impl TrainCommand {
         let paths = TrainPaths {
             tables: self.tables.clone(),
             checkpoints: self.checkpoints.clone(),
+            contract: self.contract.clone(),
         };
         let folds: Vec<String> = if self.fold == "all" {
             config.scenes.clone()
@@ -64,13 +73,24 @@ impl TrainCommand {
         if self.plan {
             let mut units = Vec::new();
             for fold in &folds {
-                units.extend(
-                    rdb_train::plan_fold(fold, &config, &paths)
-                        .with_context(|| format!("planning fold {fold}"))?,
-                );
+                let planned = rdb_train::plan_fold(fold, &config, &paths)
+                    .with_context(|| format!("planning fold {fold}"))?;
+                units.extend(planned.into_iter().map(|mut u| {
+                    u.args = self.unit_args(fold, u.stage.as_deref());
+                    u
+                }));
             }
             let plan = rdb_core::plan::Plan { units };
             println!("{}", serde_json::to_string_pretty(&plan)?);
+            return Ok(());
+        }
+        if let Some(stage) = &self.stage {
+            for fold in &folds {
+                let bars = StageBars::default();
+                let reports = rdb_train::train_stage(fold, &config, &paths, stage, &bars)
+                    .with_context(|| format!("training stage {stage} of fold {fold}"))?;
+                print_stages(&reports, &[]);
+            }
             return Ok(());
         }
         for fold in folds {
@@ -81,7 +101,7 @@ impl TrainCommand {
             let scene = self.score_scene.as_deref().unwrap_or(&fold);
             let test = rdb_train::test_scores(scene, &config, &paths, &report.models)
                 .with_context(|| format!("scoring fold {fold}'s B on scene {scene}"))?;
-            print_report(&report, &test);
+            print_stages(&report.stages, &test);
             println!(
                 "fold {} in {:.1} s on the {} backend",
                 report.fold,
@@ -93,10 +113,37 @@ impl TrainCommand {
     }
 }
 
+impl TrainCommand {
+    /// The `rdb` arguments that run one unit of this command's plan: one
+    /// stage of `fold`, or (no stage) the whole fold, which then only
+    /// writes its contract.
+    fn unit_args(&self, fold: &str, stage: Option<&str>) -> Vec<String> {
+        let mut args = vec!["train".to_string(), "--fold".into(), fold.into()];
+        args.extend(["--task".into(), self.task.clone()]);
+        if let Some(c) = &self.config {
+            args.extend(["--config".into(), c.display().to_string()]);
+        }
+        for s in &self.sets {
+            args.extend(["--set".into(), s.clone()]);
+        }
+        args.extend(["--tables".into(), self.tables.display().to_string()]);
+        args.extend([
+            "--checkpoints".into(),
+            self.checkpoints.display().to_string(),
+        ]);
+        if let Some(c) = &self.contract {
+            args.extend(["--contract".into(), c.clone()]);
+        }
+        if let Some(stage) = stage {
+            args.extend(["--stage".into(), stage.into()]);
+        }
+        args
+    }
+}
+
 /// The stage table; B's stages also show how they do on the test scene.
-fn print_report(report: &rdb_train::FoldReport, test: &[(&str, rdb_train::BScores)]) {
-    let rows: Vec<Vec<String>> = report
-        .stages
+fn print_stages(stages: &[rdb_train::StageReport], test: &[(&str, rdb_train::BScores)]) {
+    let rows: Vec<Vec<String>> = stages
         .iter()
         .map(|s| {
             let scores = test.iter().find(|(stage, _)| *stage == s.stage);

@@ -79,6 +79,7 @@ impl TransferCommand {
         let train = TrainPaths {
             tables: paths.tables.clone(),
             checkpoints: paths.checkpoints.clone(),
+            contract: None,
         };
         let mut table = Vec::new();
         for (source, target) in directions {
