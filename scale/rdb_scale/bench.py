@@ -70,6 +70,24 @@ def on_ray(rdb: str, root: Path) -> tuple[float, int]:
     return time.perf_counter() - started, tasks
 
 
+@ray.remote(num_cpus=1)
+def _version(rdb: str) -> None:
+    subprocess.run([rdb, "--version"], check=True, capture_output=True)
+
+
+def engine_overhead(rdb: str, tasks: int = 200) -> float:
+    """Seconds a task costs the engine beyond its own work: `tasks` runs of
+    `rdb --version` as Ray tasks on one 1-CPU node, against the same runs
+    one after another in this process."""
+    started = time.perf_counter()
+    for _ in range(tasks):
+        subprocess.run([rdb, "--version"], check=True, capture_output=True)
+    direct = time.perf_counter() - started
+    started = time.perf_counter()
+    ray.get([_version.remote(rdb) for _ in range(tasks)])
+    return (time.perf_counter() - started - direct) / tasks
+
+
 def cluster_of(nodes: int):
     from ray.cluster_utils import Cluster
 
@@ -95,6 +113,8 @@ def bench(a: argparse.Namespace) -> int:
                 clean_outputs(root)
                 c = cluster_of(nodes)
                 try:
+                    if nodes == 1 and "overhead" not in locals():
+                        overhead = engine_overhead(a.rdb)
                     row[nodes], ran = on_ray(a.rdb, root)
                     assert ran == tasks, (ran, tasks)
                     if nodes == 2:
@@ -108,21 +128,24 @@ def bench(a: argparse.Namespace) -> int:
     print()
     print(
         f"{'recordings':>10s} {'tasks':>6s} {'serial s':>9s} {'1 node s':>9s} {'2 nodes s':>10s} "
-        f"{'speed-up':>9s} {'overhead/task s':>16s} {'cached rerun s':>15s}"
+        f"{'speed-up':>9s} {'cached rerun s':>15s}"
     )
     for r in rows:
-        overhead = (r[1] - r["serial"]) / r["tasks"]
         print(
             f"{r['n']:10d} {r['tasks']:6d} {r['serial']:9.1f} {r[1]:9.1f} {r[2]:10.1f} "
-            f"{r['serial'] / r[2]:8.2f}x {overhead:16.3f} {r['cached']:15.2f}"
+            f"{r['serial'] / r[2]:8.2f}x {r['cached']:15.2f}"
         )
     last = rows[-1]
     per_unit = last["serial"] / last["tasks"]
-    overhead = max((last[1] - last["serial"]) / last["tasks"], 0.0)
+    plan_per_unit = last["cached"] / last["tasks"]
+    units = 20_000
+    minutes = (units * (per_unit + overhead) / 400 + units * plan_per_unit) / 60
     print()
+    print(f"per unit, serial on one CPU: {per_unit:.3f} s (ingest and frames of one recording: two units)")
+    print(f"engine overhead per task (200 `rdb --version` tasks, one node): {overhead * 1000:.1f} ms")
+    print(f"planning per unit (the cached rerun): {plan_per_unit * 1000:.1f} ms")
     print(
-        f"per unit (serial, one CPU): {per_unit:.3f} s; engine overhead per task: {overhead:.3f} s. "
-        f"10,000 recordings (20,000 units) on 400 cores: "
-        f"{20_000 * (per_unit + overhead) / 400 / 60:.1f} min"
+        f"10,000 recordings ({units} units) on 400 cores: about {minutes:.1f} min "
+        f"(work and overhead spread over 400 cores, planning in one driver)"
     )
     return 0
