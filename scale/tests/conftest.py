@@ -14,41 +14,12 @@ REPO = Path(__file__).resolve().parents[2]
 RDB = os.environ.get("RDB") or str(REPO / "target/debug/rdb")
 SCENES = ["eth", "hotel", "zara01"]
 
-TINY = """
-scenes = ["eth", "hotel", "zara01"]
-seq_len = 4
-max_agents = 8
-ablations = []
-[r]
-latent = 8
-mmd_weight = 1.0
-epochs = 2
-batch = 16
-lr = 0.001
-[adapt]
-epochs = 1
-batch = 16
-lr = 0.0005
-[d]
-hidden = 16
-mixtures = 2
-agent_embedding = 8
-clip = 1.0
-epochs = 2
-batch = 8
-lr = 0.001
-[b]
-inputs = "s,l,h"
-embedding = 8
-hidden = 16
-clip = 10.0
-epochs = 2
-batch = 8
-lr = 0.003
-[eval]
-samples = 3
-temperature_sweep = [1.0]
-"""
+# The e2e tests' tiny config, on three scenes, with a small evaluation.
+TINY = (
+    'scenes = ["eth", "hotel", "zara01"]\n'
+    + (REPO / "tests/tiny.toml").read_text()
+    + "[eval]\nsamples = 3\ntemperature_sweep = [1.0]\n"
+)
 
 SWEEP = """
 [[config]]

@@ -12,37 +12,7 @@ use super::{fails, ok, s, small_scene};
 const SCENES: [&str; 5] = ["eth", "hotel", "univ", "zara01", "zara02"];
 
 /// Small enough to train in seconds; the report tests add B's ablation variants.
-pub(super) const TINY: &str = r#"
-seq_len = 4
-max_agents = 8
-ablations = []
-[r]
-latent = 8
-mmd_weight = 1.0
-epochs = 2
-batch = 16
-lr = 0.001
-[adapt]
-epochs = 1
-batch = 16
-lr = 0.0005
-[d]
-hidden = 16
-mixtures = 2
-agent_embedding = 8
-clip = 1.0
-epochs = 2
-batch = 8
-lr = 0.001
-[b]
-inputs = "s,l,h"
-embedding = 8
-hidden = 16
-clip = 10.0
-epochs = 2
-batch = 8
-lr = 0.003
-"#;
+pub(super) const TINY: &str = include_str!("../tiny.toml");
 
 /// Tiny logs and tables of the five real scenes, built once per test binary.
 pub(super) struct Fixture {

@@ -27,7 +27,16 @@ fn inputs(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Result<Vec<P
             .filter(|s| s.protocol == Protocol::Benchmark)
             .map(|s| s.name),
     );
-    let mut files = vec![paths.contract_path(fold), paths.manifest.clone()];
+    let contract = paths.contract_path(fold);
+    if !contract.is_file() {
+        let fold = fold.to_string();
+        return Err(rdb_core::FoldError::NotTrained {
+            fold,
+            path: contract,
+        }
+        .into());
+    }
+    let mut files = vec![contract, paths.manifest.clone()];
     for name in names {
         let (frames, agents) = (
             paths.tables.join(format!("{name}.frames.arrow")),
@@ -42,10 +51,7 @@ fn inputs(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Result<Vec<P
 /// The fold's report key: its settings, this code's version, and the
 /// SHA-256 of every file it reads.
 pub(crate) fn fold_key(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Result<String> {
-    let files = inputs(fold, config, paths)?
-        .iter()
-        .map(|p| Ok((p.display().to_string(), rdb_core::sha256_file(p)?)))
-        .collect::<Result<BTreeMap<_, _>>>()?;
+    let files = digests(&inputs(fold, config, paths)?)?;
     Ok(key_of(&serde_json::json!({
         "unit": "report",
         "code_version": REPORT_CODE_VERSION,
@@ -56,8 +62,8 @@ pub(crate) fn fold_key(fold: &str, config: &TrainConfig, paths: &ReportPaths) ->
 }
 
 /// The unit that reports `fold` (its `args` are the planning command's to
-/// fill). A fold not trained yet is planned all the same, keyed on its
-/// contract as it will be once training is done.
+/// fill). Its key hashes the fold's contract, so a fold not trained yet
+/// cannot be planned: plan the report once training is done.
 pub fn fold_unit(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Result<Unit> {
     let key = fold_key(fold, config, paths)?;
     let outputs = vec![
@@ -81,16 +87,21 @@ pub fn fold_unit(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Resul
 /// The documents' key: the report keys of every fold of the run, and the
 /// content of the transfer results.
 fn documents_key(folds: &BTreeMap<String, String>, out: &Path) -> Result<String> {
-    let transfers = json_files(&out.join("transfer"))
-        .iter()
-        .map(|p| Ok((p.display().to_string(), rdb_core::sha256_file(p)?)))
-        .collect::<Result<BTreeMap<_, _>>>()?;
+    let transfers = digests(&json_files(&out.join("transfer")))?;
     Ok(key_of(&serde_json::json!({
         "unit": "documents",
         "code_version": REPORT_CODE_VERSION,
         "folds": folds,
         "transfers": transfers,
     })))
+}
+
+/// Each file's SHA-256, by its path.
+fn digests(files: &[PathBuf]) -> Result<BTreeMap<String, String>> {
+    files
+        .iter()
+        .map(|p| Ok((p.display().to_string(), rdb_core::sha256_file(p)?)))
+        .collect()
 }
 
 /// The `.json` files of `dir`, sorted (none if it does not exist).
