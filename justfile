@@ -9,6 +9,12 @@ set shell := ["bash", "-euo", "pipefail", "-c"]
 # as the one `just build-tch` makes.
 rdb := env_var_or_default("RDB", "cargo run --quiet --bin rdb --")
 
+# The robot task's layout family, `paper` or `untied` (docs/robot.md):
+# `just layouts=untied robot` trains and reports the untied layouts' fold.
+layouts := "paper"
+robot_task := if layouts == "paper" { "robot" } else { "robot-" + layouts }
+robot_fold := if layouts == "paper" { "robot_acw" } else { "robot_" + layouts + "_acw" }
+
 # Show the recipes.
 default:
     @just --list
@@ -18,9 +24,10 @@ ingest: simulate
     {{rdb}} ingest
     {{rdb}} frames
 
-# Write the five simulated gripper recordings (recordings/robot).
+# Write the simulated gripper recordings of both layout families (recordings/robot).
 simulate:
     {{rdb}} simulate robot
+    {{rdb}} simulate robot --layouts untied
 
 # Ingest one scene folder of your own: just ingest-scene DIR NAME
 ingest-scene dir name:
@@ -51,10 +58,10 @@ build:
 # The main job on the default data: build, ingest, train the default fold, report it.
 run: build ingest train report
 
-# The robot task: train on the clockwise configurations, report the anticlockwise one.
+# The robot task: train on the training configurations, report the anticlockwise one (`just layouts=untied robot`: the untied layouts).
 robot *args="":
-    {{rdb}} train --task robot --fold robot_acw {{args}}
-    {{rdb}} report --task robot --fold robot_acw {{args}}
+    {{rdb}} train --task {{robot_task}} --fold {{robot_fold}} {{args}}
+    {{rdb}} report --task {{robot_task}} --fold {{robot_fold}} {{args}}
 
 # The stages as Ray tasks on a cluster or local nodes (`pip install ./scale` first; docs/scale.md): just scale run --local-nodes 2
 scale *args="":
@@ -62,11 +69,11 @@ scale *args="":
 
 # The transfer experiment (the paper's Table III), crowd to robot and robot to crowd; trains what it needs.
 transfer *args="":
-    {{rdb}} transfer {{args}}
+    {{rdb}} transfer --robot-task {{robot_task}} {{args}}
 
 # The paper's second experiment from a fresh checkout: ingest, the robot fold, then Table III.
 robot-transfer: ingest robot
-    {{rdb}} transfer
+    {{rdb}} transfer --robot-task {{robot_task}}
 
 # Benchmark ingest and frames steps, with OpenCV's CLAHE beside ours.
 bench:

@@ -598,14 +598,27 @@ fn assert_robot_log_scores(log: &Path, model: &str, which: Scored, score: &Value
     );
 }
 
-/// Simulates the five gripper recordings (90 frames), ingests them into
-/// `logs` and builds their tables in `tables`.
-fn robot_recordings(dir: &Path, logs: &Path, tables: &Path) {
+/// Simulates the five gripper recordings of a layout family (90 frames),
+/// ingests them into `logs` and builds their tables in `tables`.
+fn robot_recordings(dir: &Path, logs: &Path, tables: &Path, layouts: &str) {
     let robot = dir.join("robot");
-    ok(&["simulate", "robot", "--out", s(&robot), "--frames", "90"]);
+    ok(&[
+        "simulate",
+        "robot",
+        "--out",
+        s(&robot),
+        "--frames",
+        "90",
+        "--layouts",
+        layouts,
+    ]);
     let pics = dir.join("p");
     let mut written = Vec::new();
-    for name in ["cw1", "cw2", "cw3", "cw4", "acw"] {
+    let names = match layouts {
+        "paper" => ["cw1", "cw2", "cw3", "cw4", "acw"],
+        _ => ["untied1", "untied2", "untied3", "untied4", "untied_acw"],
+    };
+    for name in names {
         ok(&[
             "ingest",
             "--recording",
@@ -643,18 +656,30 @@ fn robot_config(dir: &Path, latent: usize) -> PathBuf {
 
 #[test]
 fn robot_fold_trains_and_reports_under_the_robot_protocol() {
+    robot_fold_reports("paper", "robot", "robot_acw");
+}
+
+#[test]
+fn untied_robot_fold_trains_and_reports_as_a_scene_of_its_own() {
+    robot_fold_reports("untied", "robot-untied", "robot_untied_acw");
+}
+
+/// The robot fold of a layout family through `rdb train` and `rdb report`:
+/// every model scored under protocol `robot` on the test configuration, and
+/// the review log recomputes RDB's and B(s)'s scores.
+fn robot_fold_reports(layouts: &str, task: &str, fold: &str) {
     let tmp = tempfile::tempdir().unwrap();
     let (logs, tables) = (tmp.path().join("mcap"), tmp.path().join("tables"));
-    robot_recordings(tmp.path(), &logs, &tables);
+    robot_recordings(tmp.path(), &logs, &tables, layouts);
     let cfg = robot_config(tmp.path(), 8);
     let manifest = tmp.path().join("manifest.toml");
     std::fs::write(&manifest, "").unwrap();
     let (reports, ck) = (tmp.path().join("reports"), tmp.path().join("ck"));
     let common = [
         "--task",
-        "robot",
+        task,
         "--fold",
-        "robot_acw",
+        fold,
         "--config",
         s(&cfg),
         "--tables",
@@ -676,7 +701,7 @@ fn robot_fold_trains_and_reports_under_the_robot_protocol() {
         ],
     ]
     .concat());
-    assert!(out.contains("robot_acw"), "{out}");
+    assert!(out.contains(fold), "{out}");
     let run = reports.join("default");
     let m = read_json(&run.join("metrics.json"));
     assert!(
@@ -692,7 +717,7 @@ fn robot_fold_trains_and_reports_under_the_robot_protocol() {
         "linear",
         "still",
     ] {
-        let score = &m["robot"]["robot_acw"][model]["32"];
+        let score = &m["robot"][fold][model]["32"];
         assert!(
             score["ade"].as_f64().is_some_and(f64::is_finite),
             "robot {model}: {score}"
@@ -700,18 +725,21 @@ fn robot_fold_trains_and_reports_under_the_robot_protocol() {
     }
     // 90 frames: windows start at 0..=46, each scoring the one gripper.
     assert_eq!(
-        m["robot"]["robot_acw"]["const_vel"]["32"]["windows"].as_u64(),
+        m["robot"][fold]["const_vel"]["32"]["windows"].as_u64(),
         Some(47)
     );
-    let log = run.join("review/robot_acw.mcap");
+    let log = run.join(format!("review/{fold}.mcap"));
     for (model, variant, which) in [
         ("rdb", "rdb", Scored::First),
         ("b_lstm", "b_lstm@mean", Scored::Mean),
     ] {
-        let score = &m["robot"]["robot_acw"][variant]["32"];
+        let score = &m["robot"][fold][variant]["32"];
         assert_robot_log_scores(&log, model, which, score);
     }
-    assert!(run.join("figures/robot_acw_trajectories.png").exists());
+    assert!(
+        run.join(format!("figures/{fold}_trajectories.png"))
+            .exists()
+    );
     let md = std::fs::read_to_string(run.join("report.md")).unwrap();
     assert!(
         md.contains("Robot task"),
@@ -736,7 +764,7 @@ fn transfer_row_crowd_to_robot_runs_and_its_log_recomputes_its_metrics() {
             std::fs::copy(&p, to.join(p.file_name().unwrap())).unwrap();
         }
     }
-    robot_recordings(tmp.path(), &logs, &tables);
+    robot_recordings(tmp.path(), &logs, &tables, "paper");
     let robot_cfg = robot_config(tmp.path(), 6);
     let crowd_cfg = config(tmp.path());
     let (reports, ck) = (tmp.path().join("reports"), tmp.path().join("ck"));

@@ -2,6 +2,7 @@
 Rerun's MCAP importer, pyarrow and polars, and OpenCV's CLAHE."""
 import json
 import pathlib
+import tomllib
 import subprocess
 import tempfile
 
@@ -15,12 +16,8 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-MANIFEST_LOGS = [
-    "eth", "hotel", "univ", "zara01", "zara02",
-    "eth_bench", "hotel_bench", "students003_bench", "students001_bench", "uni_examples_bench",
-    "zara01_bench", "zara02_bench", "zara03_bench",
-    "robot_cw1", "robot_cw2", "robot_cw3", "robot_cw4", "robot_acw",
-]
+_MANIFEST = tomllib.loads((ROOT / "recordings/manifest.toml").read_text())
+MANIFEST_LOGS = [e["name"] for e in _MANIFEST["scene"] + _MANIFEST["recording"]]
 
 
 class JsonDecoderFactory(McapDecoderFactory):

@@ -342,25 +342,33 @@ pub enum Task {
     Crowd,
     /// The gripper recordings: clockwise configurations train, `robot_acw` tests.
     Robot,
+    /// The gripper recordings of the untied layouts (`rdb simulate robot
+    /// --layouts untied`), whose training colour orders turn both ways:
+    /// `robot_untied1`..`4` train, `robot_untied_acw` tests.
+    RobotUntied,
 }
 
 impl Task {
-    /// The task named `name` (`crowd`, `robot`).
+    /// The task named `name` (`crowd`, `robot`, `robot-untied`).
     pub fn parse(name: &str) -> Result<Self> {
         match name {
             "crowd" => Ok(Self::Crowd),
             "robot" => Ok(Self::Robot),
+            "robot-untied" => Ok(Self::RobotUntied),
             other => Err(Error::Config(format!(
-                "task {other:?}: expected crowd or robot"
+                "task {other:?}: expected crowd, robot or robot-untied"
             ))),
         }
     }
 
-    /// What the task changes in the crowd defaults, as TOML.
-    fn overrides(self) -> &'static str {
+    /// What the task changes in the crowd defaults, as TOML layers applied
+    /// in order: the untied layouts are the robot task on other recordings.
+    fn overrides(self) -> &'static [&'static str] {
+        const ROBOT: &str = include_str!("../tasks/robot.toml");
         match self {
-            Self::Crowd => "",
-            Self::Robot => include_str!("../tasks/robot.toml"),
+            Self::Crowd => &[],
+            Self::Robot => &[ROBOT],
+            Self::RobotUntied => &[ROBOT, include_str!("../tasks/robot_untied.toml")],
         }
     }
 }
@@ -371,9 +379,11 @@ impl TrainConfig {
     pub fn load(task: Task, file: Option<&Path>, sets: &[String]) -> Result<Self> {
         let mut table =
             toml::Table::try_from(Self::default()).map_err(|e| Error::Config(e.to_string()))?;
-        let task_table: toml::Table = toml::from_str(task.overrides())
-            .map_err(|e| Error::Config(format!("the {task:?} task's defaults: {e}")))?;
-        merge(&mut table, task_table);
+        for layer in task.overrides() {
+            let task_table: toml::Table = toml::from_str(layer)
+                .map_err(|e| Error::Config(format!("the {task:?} task's defaults: {e}")))?;
+            merge(&mut table, task_table);
+        }
         if let Some(path) = file {
             let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
                 op: "read",
@@ -675,6 +685,19 @@ mod tests {
     fn robot_task_changes_scenes_latent_slots_and_rollout_only() {
         let c = TrainConfig::load(Task::Robot, None, &["r.epochs=1".into()]).unwrap();
         assert_eq!(c.scenes.last().map(String::as_str), Some("robot_acw"));
+        let untied = TrainConfig::load(Task::RobotUntied, None, &["r.epochs=1".into()]).unwrap();
+        assert_eq!(
+            untied.scenes.last().map(String::as_str),
+            Some("robot_untied_acw")
+        );
+        assert_eq!(
+            TrainConfig {
+                scenes: c.scenes.clone(),
+                ..untied
+            },
+            c,
+            "the untied task is the robot task on other scenes"
+        );
         assert_eq!((c.r.latent, c.max_agents, c.r.optim.epochs), (32, 1, 1));
         assert_eq!(c.ablations, vec!["s".to_string()]);
         assert_eq!(c.b.rollout, 0);

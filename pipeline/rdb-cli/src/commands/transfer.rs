@@ -24,6 +24,9 @@ pub(crate) struct TransferCommand {
     /// A TOML file overriding the crowd task's default config.
     #[arg(long)]
     crowd_config: Option<PathBuf>,
+    /// The robot task: `robot` (the paper's layouts) or `robot-untied`.
+    #[arg(long, default_value = "robot")]
+    robot_task: String,
     /// A TOML file overriding the robot task's default config.
     #[arg(long)]
     robot_config: Option<PathBuf>,
@@ -52,7 +55,7 @@ impl TransferCommand {
             })
         };
         let crowd = task("crowd", self.crowd_fold.clone(), &self.crowd_config)?;
-        let robot_config = task("robot", String::new(), &self.robot_config)?;
+        let robot_config = task(&self.robot_task, String::new(), &self.robot_config)?;
         // The robot fold is the task's test configuration, its last scene.
         let robot = TransferTask {
             fold: robot_config
