@@ -11,6 +11,7 @@ mod document;
 mod figures;
 pub mod plan;
 mod predict;
+pub mod probe;
 mod results;
 mod review;
 mod scene;

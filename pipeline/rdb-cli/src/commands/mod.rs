@@ -4,6 +4,7 @@ mod bench;
 mod clahe;
 mod frames;
 mod ingest;
+mod probe;
 mod report;
 mod simulate;
 mod train;
@@ -31,6 +32,8 @@ enum Command {
     Report(report::ReportCommand),
     /// The transfer experiment (Table III): B from one task predicts the other (reports/).
     Transfer(transfer::TransferCommand),
+    /// Probe a trained fold: does l_t or h_t hold where the agent goes (reports/<run>/probe/).
+    Probe(probe::ProbeCommand),
     /// Write simulated recordings.
     #[command(subcommand)]
     Simulate(simulate::SimulateCommand),
@@ -50,6 +53,7 @@ impl Cli {
             Command::Train(c) => c.run(),
             Command::Report(c) => c.run(),
             Command::Transfer(c) => c.run(),
+            Command::Probe(c) => c.run(),
             Command::Clahe(c) => c.run(),
             Command::Bench(c) => c.run(),
         }

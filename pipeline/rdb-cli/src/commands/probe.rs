@@ -1,0 +1,68 @@
+use std::path::PathBuf;
+
+use anyhow::Context;
+
+use super::report::ReportInputs;
+use crate::progress::print_table;
+
+/// Probe a trained fold: how well a linear classifier reads where the agent
+/// goes from the observed track, l_t and h_t (reports/<run>/probe/).
+#[derive(Debug, clap::Args)]
+pub(crate) struct ProbeCommand {
+    /// The fold (test scene) to probe.
+    #[arg(long)]
+    fold: String,
+    /// The run's name: the probe goes to `<reports>/<run>/probe/<fold>.json`.
+    #[arg(long, default_value = "default")]
+    run: String,
+    /// Reports root.
+    #[arg(long, default_value = "reports")]
+    reports: PathBuf,
+    #[command(flatten)]
+    inputs: ReportInputs,
+}
+
+impl ProbeCommand {
+    pub(crate) fn run(self) -> anyhow::Result<()> {
+        let config = self.inputs.config()?;
+        let out = self.reports.join(&self.run);
+        let paths = self.inputs.data.paths(out.clone());
+        let fold = &self.fold;
+        let p = rdb_report::probe::probe_fold(fold, &config, &paths)
+            .with_context(|| format!("probing fold {fold}"))?;
+        let path = rdb_report::probe::ProbeResults::path(&out, fold);
+        let text = serde_json::to_string_pretty(&p)?;
+        rdb_core::write_atomic::<_, rdb_core::Error>(&path, |w| {
+            std::io::Write::write_all(w, text.as_bytes()).map_err(|source| rdb_core::Error::Io {
+                op: "write",
+                path: path.clone(),
+                source,
+            })
+        })?;
+        let rows: Vec<Vec<String>> = p
+            .rows
+            .iter()
+            .map(|r| {
+                vec![
+                    r.features.clone(),
+                    r.width.to_string(),
+                    format!("{:.1} %", r.train_accuracy * 100.0),
+                    format!("{:.1} %", r.test_accuracy * 100.0),
+                ]
+            })
+            .collect();
+        print_table(
+            &["features", "width", "train accuracy", "test accuracy"],
+            &rows,
+        );
+        println!(
+            "direction of the displacement at step {} (8 sectors and \"stays\"): {} training windows, {} test windows; chance (the training majority class) {:.1} % on the test scene. Written: {}",
+            p.horizon,
+            p.train_windows,
+            p.test_windows,
+            p.chance * 100.0,
+            path.display()
+        );
+        Ok(())
+    }
+}
