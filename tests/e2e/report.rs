@@ -688,19 +688,15 @@ fn robot_fold_reports(layouts: &str, task: &str, fold: &str) {
         s(&ck),
     ];
     ok(&[&["train"][..], &common].concat());
-    let out = ok(&[
-        &["report"][..],
-        &common,
-        &[
-            "--logs",
-            s(&logs),
-            "--manifest",
-            s(&manifest),
-            "--reports",
-            s(&reports),
-        ],
-    ]
-    .concat());
+    let read = [
+        "--logs",
+        s(&logs),
+        "--manifest",
+        s(&manifest),
+        "--reports",
+        s(&reports),
+    ];
+    let out = ok(&[&["report"][..], &common, &read].concat());
     assert!(out.contains(fold), "{out}");
     let run = reports.join("default");
     let m = read_json(&run.join("metrics.json"));
@@ -746,19 +742,7 @@ fn robot_fold_reports(layouts: &str, task: &str, fold: &str) {
         "report.md lacks the robot section"
     );
     // The probe reads the same contract and writes beside the report.
-    let out = ok(&[
-        &["probe"][..],
-        &common,
-        &[
-            "--logs",
-            s(&logs),
-            "--manifest",
-            s(&manifest),
-            "--reports",
-            s(&reports),
-        ],
-    ]
-    .concat());
+    let out = ok(&[&["probe"][..], &common, &read].concat());
     let probe = read_json(&run.join(format!("probe/{fold}.json")));
     let rows = probe["rows"].as_array().unwrap();
     let features: Vec<&str> = rows

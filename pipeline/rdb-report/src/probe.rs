@@ -72,6 +72,14 @@ impl ProbeResults {
     pub fn path(out: &Path, fold: &str) -> PathBuf {
         out.join("probe").join(format!("{fold}.json"))
     }
+
+    /// Writes `probe/<fold>.json` atomically; returns its path.
+    pub fn save(&self, out: &Path) -> Result<PathBuf> {
+        let path = Self::path(out, &self.fold);
+        let text = serde_json::to_string_pretty(self).map_err(|e| Error::Data(e.to_string()))?;
+        crate::results::write_text(&path, &text)?;
+        Ok(path)
+    }
 }
 
 /// The features of every window of a scene and its targets.

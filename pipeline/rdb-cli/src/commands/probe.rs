@@ -30,15 +30,7 @@ impl ProbeCommand {
         let fold = &self.fold;
         let p = rdb_report::probe::probe_fold(fold, &config, &paths)
             .with_context(|| format!("probing fold {fold}"))?;
-        let path = rdb_report::probe::ProbeResults::path(&out, fold);
-        let text = serde_json::to_string_pretty(&p)?;
-        rdb_core::write_atomic::<_, rdb_core::Error>(&path, |w| {
-            std::io::Write::write_all(w, text.as_bytes()).map_err(|source| rdb_core::Error::Io {
-                op: "write",
-                path: path.clone(),
-                source,
-            })
-        })?;
+        let path = p.save(&out)?;
         let rows: Vec<Vec<String>> = p
             .rows
             .iter()
