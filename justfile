@@ -63,6 +63,10 @@ robot *args="":
     {{rdb}} train --task {{robot_task}} --fold {{robot_fold}} {{args}}
     {{rdb}} report --task {{robot_task}} --fold {{robot_fold}} {{args}}
 
+# Probe a trained fold: how well a linear classifier reads where the agent goes from the track, l_t and h_t (reports/default/probe/).
+probe fold *args="":
+    {{rdb}} probe --fold {{fold}} {{args}}
+
 # The stages as Ray tasks on a cluster or local nodes (`pip install ./scale` first; docs/scale.md): just scale run --local-nodes 2
 scale *args="":
     rdb-scale {{args}}
