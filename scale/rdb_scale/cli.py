@@ -160,10 +160,10 @@ def summary(outcomes, attempts, run_dir: Path, seconds: float, say=print) -> Non
     retried = Counter(r["key"] for r in attempts)
     nodes = Counter(r["node"][:8] for r in attempts if r["outcome"] == "ok")
     lost = sum(r["outcome"] == "lost" for r in attempts)
+    per_node = ", ".join(f"{n} {c}" for n, c in sorted(nodes.items()))
     say(
         f"{len(attempts)} attempts ({sum(n > 1 for n in retried.values())} units retried, "
-        f"{lost} lost with their node) on {len(nodes)} nodes: "
-        + ", ".join(f"{n} {c}" for n, c in sorted(nodes.items()))
+        f"{lost} lost with their node) on {len(nodes)} nodes" + (f": {per_node}" if nodes else "")
     )
     for _, o in outcomes:
         for f in o.failures:

@@ -185,5 +185,5 @@ def merge_attempts(run_dir: Path) -> list[dict]:
             f.write(json.dumps(line) + "\n")
     for p in attempts.glob("*.json"):
         p.unlink()
-    attempts.rmdir() if attempts.exists() else None
+    attempts.rmdir()
     return lines
