@@ -97,8 +97,8 @@ test:
     tests/setup
     PATH="$PWD/.venv/bin:$PATH" cargo test --workspace
     {{just_executable()}} ingest
-    .venv/bin/python -m pytest -q tests/interop
-    .venv/bin/python -m pytest -q -p no:cacheprovider scale/tests
+    PATH="$PWD/.venv/bin:$PATH" .venv/bin/python -m pytest -q tests/interop
+    PATH="$PWD/.venv/bin:$PATH" .venv/bin/python -m pytest -q -p no:cacheprovider scale/tests
 
 # Formatting and lints, as CI would want them.
 lint:
