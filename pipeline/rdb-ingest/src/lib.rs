@@ -361,6 +361,11 @@ impl Job {
     /// Its content key: the entry's settings, this code's version and the
     /// SHA-256 of every file it reads. The same key makes the same log.
     pub fn key(&self) -> Result<String> {
+        self.key_over(&self.inputs()?)
+    }
+
+    /// [`Job::key`] over the files it reads.
+    fn key_over(&self, inputs: &[PathBuf]) -> Result<String> {
         let entry = match self {
             Job::Scene(s) => serde_json::json!({
                 "scene": s.name, "annotation": s.annotation, "protocol": s.protocol,
@@ -370,8 +375,7 @@ impl Job {
                 "camera_topic": r.camera_topic, "position_topic": r.position_topic,
             }),
         };
-        let files = self
-            .inputs()?
+        let files = inputs
             .iter()
             .map(|p| {
                 let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
@@ -385,7 +389,8 @@ impl Job {
 
     /// The unit of work `rdb ingest --plan` prints for it; `args` run it.
     pub fn unit(&self, outputs: &IngestOutputs, args: Vec<String>) -> Result<Unit> {
-        let key = self.key()?;
+        let inputs = self.inputs()?;
+        let key = self.key_over(&inputs)?;
         let written = self.outputs(outputs);
         Ok(Unit {
             kind: UnitKind::Ingest,
@@ -395,7 +400,7 @@ impl Job {
             done: rdb_core::plan::is_done(&written, &key),
             key,
             upstream: Vec::new(),
-            inputs: self.inputs()?,
+            inputs,
             outputs: written,
             args,
         })

@@ -51,7 +51,12 @@ fn inputs(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Result<Vec<P
 /// The fold's report key: its settings, this code's version, and the
 /// SHA-256 of every file it reads.
 pub(crate) fn fold_key(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Result<String> {
-    let files = digests(&inputs(fold, config, paths)?)?;
+    key_over(fold, config, &inputs(fold, config, paths)?)
+}
+
+/// [`fold_key`] over the files it reads.
+fn key_over(fold: &str, config: &TrainConfig, files: &[PathBuf]) -> Result<String> {
+    let files = digests(files)?;
     Ok(key_of(&serde_json::json!({
         "unit": "report",
         "code_version": REPORT_CODE_VERSION,
@@ -65,7 +70,8 @@ pub(crate) fn fold_key(fold: &str, config: &TrainConfig, paths: &ReportPaths) ->
 /// fill). Its key hashes the fold's contract, so a fold not trained yet
 /// cannot be planned: plan the report once training is done.
 pub fn fold_unit(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Result<Unit> {
-    let key = fold_key(fold, config, paths)?;
+    let inputs = inputs(fold, config, paths)?;
+    let key = key_over(fold, config, &inputs)?;
     let outputs = vec![
         FoldResults::path(&paths.out, fold),
         crate::results::scores_path(&paths.out, fold),
@@ -78,7 +84,7 @@ pub fn fold_unit(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Resul
         done: is_done(&outputs, &key),
         key,
         upstream: Vec::new(),
-        inputs: inputs(fold, config, paths)?,
+        inputs,
         outputs,
         args: Vec::new(),
     })

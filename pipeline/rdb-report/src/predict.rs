@@ -41,6 +41,14 @@ pub(crate) struct Predictor<'a> {
     pub(crate) device: &'a Device,
 }
 
+/// The agents of `tracks`' frame `frame` as D's condition reads them.
+pub(crate) fn frame_agents(tracks: &Tracks, frame: usize) -> Vec<(i64, f32, f32)> {
+    tracks.agents[frame]
+        .iter()
+        .map(|&(id, p)| (id, p[0] as f32, p[1] as f32))
+        .collect()
+}
+
 /// D's conditioning at one step: the agents' vector, or, for a D trained on
 /// noise in place of positions (`D_unsup`), a standard normal draw of its
 /// shape, as in its training.
@@ -247,10 +255,7 @@ impl Predictor<'_> {
             for t in 0..obs {
                 let frame = win.start + t;
                 z_obs.extend_from_slice(&self.latents[frame]);
-                let agents: Vec<(i64, f32, f32)> = tracks.agents[frame]
-                    .iter()
-                    .map(|&(id, p)| (id, p[0] as f32, p[1] as f32))
-                    .collect();
+                let agents = frame_agents(tracks, frame);
                 let off = (w * obs + t) * width;
                 d_condition(
                     &agents,

@@ -19,7 +19,7 @@ use rdb_eval::{Protocol, Window};
 use rdb_models::{TrainedFold, host_floats};
 use serde::{Deserialize, Serialize};
 
-use crate::predict::d_condition;
+use crate::predict::{d_condition, frame_agents};
 use crate::scene::EvalScene;
 use crate::{Error, ReportPaths, Result};
 
@@ -226,10 +226,7 @@ fn d_hidden(
             for t in 0..obs {
                 let frame = win.start + t;
                 z.extend_from_slice(&scene.latents[frame]);
-                let agents: Vec<(i64, f32, f32)> = scene.norm.agents[frame]
-                    .iter()
-                    .map(|&(id, p)| (id, p[0] as f32, p[1] as f32))
-                    .collect();
+                let agents = frame_agents(&scene.norm, frame);
                 let off = (i * obs + t) * width;
                 let noise = models.d_noise.then_some(&mut rng);
                 d_condition(&agents, config.max_agents, noise, &mut a[off..off + width]);

@@ -586,10 +586,7 @@ pub(crate) fn reconstructions_and_imagined(
         for (i, &t) in ready.iter().enumerate() {
             for (k, f) in (t + 1 - obs..=t).enumerate() {
                 zs.extend_from_slice(&scene.latents[f]);
-                let a: Vec<(i64, f32, f32)> = scene.norm.agents[f]
-                    .iter()
-                    .map(|&(id, p)| (id, p[0] as f32, p[1] as f32))
-                    .collect();
+                let a = crate::predict::frame_agents(&scene.norm, f);
                 let off = (i * obs + k) * width;
                 crate::predict::d_condition(
                     &a,

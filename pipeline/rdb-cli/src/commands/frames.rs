@@ -53,9 +53,7 @@ impl FramesCommand {
                         .with_context(|| format!("planning tables of {}", log.display()))
                 })
                 .collect::<anyhow::Result<Vec<_>>>()?;
-            let plan = rdb_core::plan::Plan { units };
-            println!("{}", serde_json::to_string_pretty(&plan)?);
-            return Ok(());
+            return super::print_plan(units);
         }
         let progress = bar(logs.len(), "frames");
         let started = std::time::Instant::now();

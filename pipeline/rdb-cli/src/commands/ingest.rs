@@ -94,9 +94,7 @@ impl IngestCommand {
                         .with_context(|| format!("planning {}", describe(job)))
                 })
                 .collect::<anyhow::Result<Vec<_>>>()?;
-            let plan = rdb_core::plan::Plan { units };
-            println!("{}", serde_json::to_string_pretty(&plan)?);
-            return Ok(());
+            return super::print_plan(units);
         }
         let progress = bar(jobs.len(), "ingest");
         let started = std::time::Instant::now();

@@ -44,6 +44,13 @@ enum Command {
     Bench(bench::BenchCommand),
 }
 
+/// Prints a command's `--plan` (`schemas/rdb.Plan.json`).
+fn print_plan(units: Vec<rdb_core::plan::Unit>) -> anyhow::Result<()> {
+    let plan = rdb_core::plan::Plan { units };
+    println!("{}", serde_json::to_string_pretty(&plan)?);
+    Ok(())
+}
+
 impl Cli {
     pub(crate) fn run(self) -> anyhow::Result<()> {
         match self.command {

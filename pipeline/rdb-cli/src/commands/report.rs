@@ -132,9 +132,7 @@ impl ReportCommand {
             .context("planning the run's documents")?;
         docs.args = self.unit_args(None);
         units.push(docs);
-        let plan = rdb_core::plan::Plan { units };
-        println!("{}", serde_json::to_string_pretty(&plan)?);
-        Ok(())
+        super::print_plan(units)
     }
 
     /// The `rdb` arguments that report one fold, or (no fold) that merge

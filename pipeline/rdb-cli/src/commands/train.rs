@@ -80,9 +80,7 @@ impl TrainCommand {
                     u
                 }));
             }
-            let plan = rdb_core::plan::Plan { units };
-            println!("{}", serde_json::to_string_pretty(&plan)?);
-            return Ok(());
+            return super::print_plan(units);
         }
         if let Some(stage) = &self.stage {
             for fold in &folds {
