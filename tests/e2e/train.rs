@@ -17,18 +17,20 @@ pub(super) const TINY: &str = include_str!("../tiny.toml");
 /// Tiny logs and tables of the five real scenes, built once per test binary.
 pub(super) struct Fixture {
     _tmp: tempfile::TempDir,
-    /// Scene logs: the five paper logs and `zara01_bench`.
+    /// Scene logs: the five paper logs, `zara01_bench` and `zara02_bench`.
     pub(super) logs: PathBuf,
     /// Their frame and agent tables.
     pub(super) tables: PathBuf,
     /// The tiny training config.
     pub(super) config: PathBuf,
-    /// A manifest naming `zara01_bench` the benchmark log of fold zara01.
+    /// A manifest naming `zara01_bench` and `zara02_bench` the benchmark
+    /// logs of folds zara01 and zara02.
     pub(super) manifest: PathBuf,
 }
 
 /// The first 150 observations of each scene's `pixel_pos.csv`, and the
-/// first 60 annotated frames of zara01's `world.txt` as its benchmark log.
+/// first 60 annotated frames of zara01's and zara02's `world.txt` as their
+/// benchmark logs.
 pub(super) fn fixture() -> &'static Fixture {
     static FIXTURE: OnceLock<Fixture> = OnceLock::new();
     FIXTURE.get_or_init(|| {
@@ -39,35 +41,38 @@ pub(super) fn fixture() -> &'static Fixture {
             let dir = small_scene(tmp.path(), scene, 150);
             ok(&["ingest", "--scene-dir", s(&dir), "--name", scene, "--logs", s(&logs), "--pictures", s(&pictures)]);
         }
-        let bench = tmp.path().join("zara01_bench");
-        std::fs::create_dir_all(&bench).unwrap();
-        let src = super::project().join("recordings/eth_ucy/zara01");
-        for f in ["reference.png", "scene.toml"] {
-            std::fs::copy(src.join(f), bench.join(f)).unwrap();
+        // Each benchmark log is scored in its scene's fold and trains the
+        // others' Bs in metres: zara01's is the test log, zara02's the split.
+        let mut manifest_text = String::new();
+        for scene in ["zara01", "zara02"] {
+            let name = format!("{scene}_bench");
+            let bench = tmp.path().join(&name);
+            std::fs::create_dir_all(&bench).unwrap();
+            let src = super::project().join("recordings/eth_ucy").join(scene);
+            for f in ["reference.png", "scene.toml"] {
+                std::fs::copy(src.join(f), bench.join(f)).unwrap();
+            }
+            let world = std::fs::read_to_string(src.join("world.txt")).unwrap();
+            let cut: String = world
+                .lines()
+                .filter(|l| l.split_whitespace().next().and_then(|f| f.parse::<f64>().ok()).is_some_and(|f| f < 600.0))
+                .map(|l| format!("{l}\n"))
+                .collect();
+            std::fs::write(bench.join("world.txt"), cut).unwrap();
+            ok(&[
+                "ingest", "--scene-dir", s(&bench), "--name", &name, "--annotation", "world.txt",
+                "--protocol", "benchmark", "--logs", s(&logs), "--pictures", s(&pictures),
+            ]);
+            manifest_text.push_str(&format!(
+                "[[scene]]\nname = \"{name}\"\ndir = \"{}\"\nannotation = \"world.txt\"\nprotocol = \"benchmark\"\ntest_set = \"{scene}\"\n",
+                bench.display()
+            ));
         }
-        let world = std::fs::read_to_string(src.join("world.txt")).unwrap();
-        let cut: String = world
-            .lines()
-            .filter(|l| l.split_whitespace().next().and_then(|f| f.parse::<f64>().ok()).is_some_and(|f| f < 600.0))
-            .map(|l| format!("{l}\n"))
-            .collect();
-        std::fs::write(bench.join("world.txt"), cut).unwrap();
-        ok(&[
-            "ingest", "--scene-dir", s(&bench), "--name", "zara01_bench", "--annotation", "world.txt",
-            "--protocol", "benchmark", "--logs", s(&logs), "--pictures", s(&pictures),
-        ]);
         ok(&["frames", "--logs", s(&logs), "--out", s(&tables)]);
         let config = tmp.path().join("tiny.toml");
         std::fs::write(&config, TINY).unwrap();
         let manifest = tmp.path().join("manifest.toml");
-        std::fs::write(
-            &manifest,
-            format!(
-                "[[scene]]\nname = \"zara01_bench\"\ndir = \"{}\"\nannotation = \"world.txt\"\nprotocol = \"benchmark\"\ntest_set = \"zara01\"\n",
-                bench.display()
-            ),
-        )
-        .unwrap();
+        std::fs::write(&manifest, manifest_text).unwrap();
         Fixture { _tmp: tmp, logs, tables, config, manifest }
     })
 }
@@ -106,6 +111,8 @@ pub(super) fn train_args_with<'a>(
         s(tables),
         "--checkpoints",
         s(checkpoints),
+        "--manifest",
+        s(&fixture().manifest),
     ];
     args.extend_from_slice(extra);
     args

@@ -145,6 +145,11 @@ pub struct BConfig {
     /// training scenes' walking directions.
     #[serde(default)]
     pub rotate: bool,
+    /// The frame B reads and predicts in: `scene` (the protocol's axes) or
+    /// `agent` (origin at the agent's last observed position, +x along its
+    /// last heading; an agent standing still keeps the scene's axes).
+    #[serde(default)]
+    pub frame: crate::BFrame,
     /// Gradient clipping by global norm.
     pub clip: f64,
     /// Optimisation.
@@ -209,6 +214,7 @@ impl Default for TrainConfig {
                 rollout: 4,
                 rollout_weight: 1.0,
                 rotate: false,
+                frame: crate::BFrame::Scene,
                 clip: 10.0,
                 optim: OptimConfig {
                     epochs: 6,

@@ -68,6 +68,10 @@ pub enum Role {
     B {
         /// What this B reads besides the positions.
         inputs: BInputs,
+        /// Where its positions live: normalised pixels (the paper and robot
+        /// protocols) or ground-plane metres (the benchmark's).
+        #[serde(default)]
+        space: crate::Space,
     },
 }
 

@@ -33,6 +33,14 @@ impl Protocol {
         }
     }
 
+    /// The space its positions and its Bs live in.
+    pub fn space(self) -> crate::Space {
+        match self {
+            Self::Paper | Self::Robot => crate::Space::Image,
+            Self::Benchmark => crate::Space::Ground,
+        }
+    }
+
     /// Observed steps.
     pub fn observe(self) -> usize {
         match self {

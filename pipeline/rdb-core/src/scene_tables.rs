@@ -6,6 +6,9 @@ use std::path::Path;
 use crate::tables;
 use crate::{Error, Result};
 
+/// The agents of one frame as (id, first coordinate, second coordinate), sorted by id.
+pub type FrameAgents = Vec<(i64, f32, f32)>;
+
 /// One scene's tables: frames in frame order, and each frame's agents.
 #[derive(Debug, Clone)]
 pub struct SceneTables {
@@ -16,7 +19,10 @@ pub struct SceneTables {
     /// The 64x64 RGB images, `FRAME_BYTES` each, in frame order.
     pub images: Vec<Vec<u8>>,
     /// Per frame, the agents present as (id, row_norm, col_norm), sorted by id.
-    pub agents: Vec<Vec<(i64, f32, f32)>>,
+    pub agents: Vec<FrameAgents>,
+    /// The same agents as (id, x_m, y_m) on the ground plane, where every
+    /// agent of the table has a ground position (a scene with a homography).
+    pub ground: Option<Vec<FrameAgents>>,
     /// SHA-256 of the frames table.
     pub frames_sha256: String,
     /// SHA-256 of the agents table.
@@ -38,6 +44,7 @@ impl SceneTables {
         let index: BTreeMap<i64, usize> =
             rows.iter().enumerate().map(|(i, r)| (r.frame, i)).collect();
         let mut agents = vec![Vec::new(); rows.len()];
+        let mut ground = Some(vec![Vec::new(); rows.len()]);
         for a in tables::read_agents(&agents_path)? {
             let Some(&i) = index.get(&a.frame) else {
                 return Err(Error::Tables {
@@ -46,8 +53,15 @@ impl SceneTables {
                 });
             };
             agents[i].push((a.state.id, a.state.row_norm as f32, a.state.col_norm as f32));
+            ground = match (ground, a.state.x_m, a.state.y_m) {
+                (Some(mut g), Some(x), Some(y)) => {
+                    g[i].push((a.state.id, x as f32, y as f32));
+                    Some(g)
+                }
+                _ => None,
+            };
         }
-        for a in &mut agents {
+        for a in agents.iter_mut().chain(ground.iter_mut().flatten()) {
             a.sort_by_key(|x| x.0);
         }
         Ok(Self {
@@ -55,6 +69,7 @@ impl SceneTables {
             frames: rows.iter().map(|r| r.frame).collect(),
             images: rows.into_iter().map(|r| r.image).collect(),
             agents,
+            ground,
             frames_sha256: crate::sha256_file(&frames_path)?,
             agents_sha256: crate::sha256_file(&agents_path)?,
         })

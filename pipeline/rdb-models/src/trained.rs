@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use burn::module::Module;
 use rdb_core::fold::{FoldError, FoldFile, Role, StageEntry};
-use rdb_core::{BInputs, TrainConfig};
+use rdb_core::{BInputs, Space, TrainConfig};
 
 use crate::{AgentLstm, AgentLstmConfig, InfoVae, InfoVaeConfig, MdnRnn, MdnRnnConfig};
 
@@ -18,8 +18,21 @@ pub struct TrainedFold {
     pub d: MdnRnn,
     /// Whether D reads noise in place of the agents (`D_unsup`).
     pub d_noise: bool,
-    /// B for `b.inputs` first, then each ablation variant.
+    /// B for `b.inputs` first, then each ablation variant, in normalised pixels.
     pub b: Vec<(BInputs, AgentLstm)>,
+    /// The same Bs trained in ground-plane metres for the benchmark
+    /// protocol; empty where the fold has no benchmark split.
+    pub b_ground: Vec<(BInputs, AgentLstm)>,
+}
+
+impl TrainedFold {
+    /// The Bs that predict in `space`.
+    pub fn bs(&self, space: Space) -> &[(BInputs, AgentLstm)] {
+        match space {
+            Space::Image => &self.b,
+            Space::Ground => &self.b_ground,
+        }
+    }
 }
 
 /// A contract file, read and checked against the settings asked for, with
@@ -53,11 +66,22 @@ impl FoldContract {
             None => self.entry(Role::D)?,
         };
         let d = self.module::<MdnRnnConfig, _>(d_entry, |c, d| c.init(d))?;
-        let b = f
+        Ok(TrainedFold {
+            r,
+            d,
+            d_noise: f.config.d.noise(),
+            b: self.bs_in(Space::Image)?,
+            b_ground: self.bs_in(Space::Ground)?,
+        })
+    }
+
+    /// The contract's Bs in `space`, in training order.
+    fn bs_in(&self, space: Space) -> Result<Vec<(BInputs, AgentLstm)>, FoldError> {
+        self.file
             .stages
             .iter()
             .filter_map(|e| match e.role {
-                Role::B { inputs } => Some((inputs, e)),
+                Role::B { inputs, space: s } if s == space => Some((inputs, e)),
                 _ => None,
             })
             .map(|(inputs, e)| {
@@ -66,13 +90,7 @@ impl FoldContract {
                     self.module::<AgentLstmConfig, _>(e, |c, d| c.init(d))?,
                 ))
             })
-            .collect::<Result<_, FoldError>>()?;
-        Ok(TrainedFold {
-            r,
-            d,
-            d_noise: f.config.d.noise(),
-            b,
-        })
+            .collect()
     }
 
     fn entry(&self, role: Role) -> Result<&StageEntry, FoldError> {

@@ -25,7 +25,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use rdb_core::scores::ScoreRow;
-use rdb_core::{BInputs, Contract, TrainConfig};
+use rdb_core::{BInputs, Contract, Space, TrainConfig};
 use rdb_eval::{
     Accumulator, AgentScore, AgentWindow, CvNoise, Forecast, Pick, Protocol, Window, WindowScore,
 };
@@ -38,7 +38,7 @@ pub use transfer::{
     scene_module_configs, transfer,
 };
 
-use crate::predict::Predictor;
+use crate::predict::{BCoords, Predictor};
 use crate::scene::EvalScene;
 
 /// A failure of the report stage, naming the file or fold.
@@ -187,14 +187,26 @@ fn forecasts(
     reporter.predict_started(&scene.name, model.name(), with_agents);
     let out = match model {
         Model::Learned(inputs) => {
+            let space = scene.protocol.space();
             let b = trained
-                .b
+                .bs(space)
                 .iter()
                 .find(|(i, _)| *i == inputs)
                 .map(|(_, b)| b)
                 .ok_or_else(|| {
-                    Error::Model(format!("no B trained with inputs {}", inputs.label()))
+                    Error::Model(format!(
+                        "{}: no B trained with inputs {} in {space:?} space (a fold trained before the benchmark's Bs in metres: `just train`)",
+                        scene.name,
+                        inputs.label()
+                    ))
                 })?;
+            let coords = BCoords {
+                frame: config.b.frame,
+                ground: match space {
+                    Space::Image => None,
+                    Space::Ground => Some(scene.homography()?),
+                },
+            };
             let device = rdb_models::cpu_device();
             let p = Predictor {
                 d: &trained.d,
@@ -206,6 +218,7 @@ fn forecasts(
                 samples: config.eval.samples,
                 temperature,
                 future_frames: config.eval.future_frames,
+                coords,
                 device: &device,
             };
             learned_forecasts(scene, windows, &p, config.seed, model.name(), reporter)?
@@ -244,7 +257,8 @@ fn baseline_forecasts(
 
 /// Predicts every window of `scene` with one learned predictor, batches of
 /// windows in parallel, each window seeded from (`seed`, scene, `model`,
-/// window); forecasts come back in the protocol's coordinates.
+/// window). The predictor's B lives in the protocol's space, so its
+/// forecasts are the protocol's.
 fn learned_forecasts(
     scene: &EvalScene,
     windows: &[Window],
@@ -253,13 +267,10 @@ fn learned_forecasts(
     model: &str,
     reporter: &dyn Reporter,
 ) -> Result<Vec<Vec<Forecast>>> {
-    // The model reads normalised pixels; the window's agents are the
-    // protocol's, in the same frames and id order.
-    let norm: Vec<Window> = windows.iter().map(|w| norm_window(scene, w)).collect();
-    let done: Vec<Vec<(usize, Vec<Forecast>)>> = batches(&norm)
+    let done: Vec<Vec<(usize, Vec<Forecast>)>> = batches(windows)
         .par_iter()
         .map(|batch| {
-            let ws: Vec<&Window> = batch.iter().map(|&i| &norm[i]).collect();
+            let ws: Vec<&Window> = batch.iter().map(|&i| &windows[i]).collect();
             let seeds: Vec<u64> = batch
                 .iter()
                 .map(|&i| window_seed(seed, &scene.name, model, windows[i].start))
@@ -268,18 +279,7 @@ fn learned_forecasts(
             for _ in batch {
                 reporter.window_done();
             }
-            batch
-                .iter()
-                .zip(f)
-                .map(|(&i, f)| {
-                    Ok((
-                        i,
-                        f.into_iter()
-                            .map(|f| scene.to_protocol(f))
-                            .collect::<Result<Vec<_>>>()?,
-                    ))
-                })
-                .collect::<Result<Vec<_>>>()
+            Ok(batch.iter().copied().zip(f).collect::<Vec<_>>())
         })
         .collect::<Result<_>>()?;
     let mut out = vec![Vec::new(); windows.len()];
@@ -309,17 +309,6 @@ fn batches(windows: &[Window]) -> Vec<Vec<usize>> {
 /// Windows per model call: large enough that dispatch no longer dominates,
 /// small enough that the two cores get several batches each.
 const WINDOWS_PER_BATCH: usize = 8;
-
-/// The window with its agents' observed positions in normalised pixels.
-fn norm_window(scene: &EvalScene, w: &Window) -> Window {
-    let mut nw = w.clone();
-    for a in &mut nw.agents {
-        for (t, p) in a.observed.iter_mut().enumerate() {
-            *p = scene.norm.position(w.start + t, a.id);
-        }
-    }
-    nw
-}
 
 /// The shortest step (protocol units) whose heading `cv_sampled`'s noise
 /// is fitted on: 5 cm on the ground plane; a thousandth of the image.

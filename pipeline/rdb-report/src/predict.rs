@@ -10,7 +10,7 @@ use burn::nn::LstmState;
 use burn::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rdb_core::BInputs;
+use rdb_core::{AgentFrame, BFrame, BInputs, Homography, Space};
 use rdb_eval::{Forecast, Gaussian, Tracks, Window};
 use rdb_models::host_floats;
 use rdb_models::{AGENT_FEATURES, AgentLstm, MdnOutput, MdnRnn, OFFSET_SCALE, agent_features};
@@ -37,8 +37,50 @@ pub(crate) struct Predictor<'a> {
     pub(crate) temperature: f64,
     /// D steps on the true future frames' latents (`eval.future_frames`).
     pub(crate) future_frames: bool,
+    /// Where B's positions live and the frame it reads them in.
+    pub(crate) coords: BCoords<'a>,
     /// Where the tensors live.
     pub(crate) device: &'a Device,
+}
+
+/// Where a B's positions live (the windows it is given are in the same
+/// space) and the frame it reads them in.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BCoords<'a> {
+    /// The protocol's axes, or each agent's own frame.
+    pub(crate) frame: BFrame,
+    /// `None`: normalised pixels. Some: ground-plane metres, with the
+    /// scene's homography, which puts B's positions in D's normalised
+    /// pixels during the rollout.
+    pub(crate) ground: Option<&'a Homography>,
+}
+
+impl BCoords<'_> {
+    /// Normalised pixels in the protocol's own frame.
+    #[cfg(test)]
+    pub(crate) const IMAGE: BCoords<'static> = BCoords {
+        frame: BFrame::Scene,
+        ground: None,
+    };
+
+    fn space(self) -> Space {
+        if self.ground.is_some() {
+            Space::Ground
+        } else {
+            Space::Image
+        }
+    }
+
+    /// A position of B's space in the normalised pixels D reads.
+    fn in_image(self, p: [f64; 2]) -> [f64; 2] {
+        match self.ground {
+            None => p,
+            Some(h) => {
+                let (row, col) = h.world_to_pixel(p[0], p[1]);
+                [row / f64::from(h.height), col / f64::from(h.width)]
+            }
+        }
+    }
 }
 
 /// The agents of `tracks`' frame `frame` as D's condition reads them.
@@ -166,7 +208,7 @@ impl Predictor<'_> {
         Some(Tensor::cat(parts, 2))
     }
 
-    /// Forecasts every agent of each window in normalised pixels: `samples`
+    /// Forecasts every agent of each window in B's space (`coords`): `samples`
     /// stochastic rollouts, and one greedy rollout (B's means and D's most
     /// probable component fed back) as the single prediction, whose Gaussian
     /// at each step is the samples' spread about it. Windows must share their
@@ -209,7 +251,10 @@ impl Predictor<'_> {
             let scene = match &mut d {
                 Some(d) => {
                     let frames = |ro: &Rollout| windows[ro.window].start + obs + k;
-                    self.step_d(d, windows, &layout, &b.last, frames, &mut rngs)?
+                    let seen: Vec<[f64; 2]> = (b.last.iter().zip(&b.frames))
+                        .map(|(p, f)| self.coords.in_image(f.to_world(*p)))
+                        .collect();
+                    self.step_d(d, windows, &layout, &seen, frames, &mut rngs)?
                         .map(|s| s.select(0, rollout_rows.clone()))
                 }
                 None => None,
@@ -282,7 +327,8 @@ impl Predictor<'_> {
     }
 
     /// B's warm-up on the observed steps (zeros where absent, as in
-    /// training), once per window's agents; then a copy per rollout.
+    /// training) in each agent's frame, once per window's agents; then a
+    /// copy per rollout.
     fn warm_up_b(
         &self,
         windows: &[&Window],
@@ -293,18 +339,27 @@ impl Predictor<'_> {
         let warm_rows = layout.warm_start[windows.len()];
         let mut feats = Vec::with_capacity(warm_rows * obs * AGENT_FEATURES);
         let mut warm_last = Vec::with_capacity(warm_rows);
+        let mut warm_frames = Vec::with_capacity(warm_rows);
+        let space = self.coords.space();
         for win in windows {
             for a in &win.agents {
-                for (t, p) in a.observed.iter().enumerate() {
+                let frame = AgentFrame::of(self.coords.frame, space, &a.observed, obs - 1);
+                let local: Vec<Option<[f64; 2]>> = a
+                    .observed
+                    .iter()
+                    .map(|p| p.map(|p| frame.to_local(p)))
+                    .collect();
+                for (t, p) in local.iter().enumerate() {
                     match p {
                         Some(p) => {
-                            let previous = t.checked_sub(1).and_then(|u| a.observed[u]).map(f32s);
+                            let previous = t.checked_sub(1).and_then(|u| local[u]).map(f32s);
                             feats.extend_from_slice(&agent_features(previous, f32s(*p)));
                         }
                         None => feats.extend_from_slice(&[0.0; AGENT_FEATURES]),
                     }
                 }
-                warm_last.push(a.last_observed());
+                warm_last.push(frame.to_local(a.last_observed()));
+                warm_frames.push(frame);
             }
         }
         let (g, warm_state) = self.b.forward(
@@ -316,6 +371,7 @@ impl Predictor<'_> {
         Ok(BState {
             gauss: layout.warm_of_row.iter().map(|&r| warm_gauss[r]).collect(),
             last: layout.warm_of_row.iter().map(|&r| warm_last[r]).collect(),
+            frames: layout.warm_of_row.iter().map(|&r| warm_frames[r]).collect(),
             state: Some(self.copy(warm_state, &layout.warm_of_row)),
         })
     }
@@ -335,7 +391,8 @@ impl Predictor<'_> {
         for (j, ro) in layout.rollouts.iter().enumerate() {
             let rows = layout.row_start[j]..layout.row_start[j + 1];
             let row_states = b.gauss[rows.clone()].iter().zip(&mut b.last[rows.clone()]);
-            for ((step, last), path) in row_states.zip(&mut paths[rows]) {
+            let row_states = row_states.zip(&b.frames[rows.clone()]);
+            for (((step, last), frame), path) in row_states.zip(&mut paths[rows]) {
                 let Step { mu, sigma, rho } = *step;
                 let d = if ro.stochastic {
                     let rng = &mut rngs[ro.window];
@@ -348,7 +405,7 @@ impl Predictor<'_> {
                     mu
                 };
                 let p = [last[0] + d[0] / scale, last[1] + d[1] / scale];
-                path.push(p);
+                path.push(frame.to_world(p));
                 next.extend_from_slice(&agent_features(Some(f32s(*last)), f32s(p)));
                 *last = p;
             }
@@ -358,7 +415,8 @@ impl Predictor<'_> {
 
     /// One step of D per rollout: on its sampled next latent (or, with
     /// `eval.future_frames`, the true one of frame `frame(rollout)`) and
-    /// the agents' positions `last`; B's scene vector for the step.
+    /// the agents' positions `last` (normalised pixels); B's scene vector
+    /// for the step.
     fn step_d(
         &self,
         d: &mut DState,
@@ -420,10 +478,12 @@ struct DState {
 }
 
 /// B during a batch's rollouts, per rollout row: its Gaussian for the next
-/// offset, the last position, and its LSTM state.
+/// offset, the last position in the agent's frame, that frame, and its
+/// LSTM state.
 struct BState {
     gauss: Vec<Step>,
     last: Vec<[f64; 2]>,
+    frames: Vec<AgentFrame>,
     state: Option<LstmState<2>>,
 }
 
@@ -642,6 +702,7 @@ mod tests {
                 samples: 3,
                 temperature: 0.21,
                 future_frames,
+                coords: BCoords::IMAGE,
                 device: &device,
             }
             .predict(&tracks, &[window], &[7])

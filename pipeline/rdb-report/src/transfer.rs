@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
-use rdb_core::{BInputs, Contract, TrainConfig};
+use rdb_core::{BFrame, BInputs, Contract, TrainConfig};
 use rdb_eval::{Accumulator, Forecast, ModelScores, Protocol};
 use rdb_models::{AgentLstm, MdnRnn};
 use rdb_models::{FoldContract, TrainedFold};
@@ -105,6 +105,8 @@ impl TransferResults {
 struct RowModules<'a> {
     b: &'a AgentLstm,
     inputs: BInputs,
+    /// The frame that B was trained in (its task's `b.frame`).
+    frame: BFrame,
     d: &'a MdnRnn,
     /// D reads noise in place of the agents (`D_unsup`).
     d_noise: bool,
@@ -260,6 +262,7 @@ pub fn transfer(
             "random" => RowModules {
                 b: &random_b,
                 inputs: S,
+                frame: target.config.b.frame,
                 d: &tgt.d,
                 d_noise: tgt.d_noise,
                 r: Which::Target,
@@ -268,6 +271,7 @@ pub fn transfer(
             "b_targ_s" => RowModules {
                 b: b_of(&tgt, S, &target.name)?,
                 inputs: S,
+                frame: target.config.b.frame,
                 d: &tgt.d,
                 d_noise: tgt.d_noise,
                 r: Which::Target,
@@ -276,6 +280,7 @@ pub fn transfer(
             "rdb_targ" => RowModules {
                 b: b_of(&tgt, SLH, &target.name)?,
                 inputs: SLH,
+                frame: target.config.b.frame,
                 d: &tgt.d,
                 d_noise: tgt.d_noise,
                 r: Which::Target,
@@ -284,6 +289,7 @@ pub fn transfer(
             "b_src_s" => RowModules {
                 b: b_of(&src, S, &source.name)?,
                 inputs: S,
+                frame: source.config.b.frame,
                 d: &src.d,
                 d_noise: src.d_noise,
                 r: Which::Source,
@@ -292,6 +298,7 @@ pub fn transfer(
             "rdb_src" => RowModules {
                 b: b_of(&src, SLH, &source.name)?,
                 inputs: SLH,
+                frame: source.config.b.frame,
                 d: &src.d,
                 d_noise: src.d_noise,
                 r: Which::Source,
@@ -300,6 +307,7 @@ pub fn transfer(
             "b_src_rtarg_duntrained" => RowModules {
                 b: b_of(&src, SLH, &source.name)?,
                 inputs: SLH,
+                frame: source.config.b.frame,
                 d: &untrained_d,
                 d_noise: false,
                 r: Which::TargetAtSourceShape,
@@ -308,6 +316,7 @@ pub fn transfer(
             "b_src_rtarg_dunsup" => RowModules {
                 b: b_of(&src, SLH, &source.name)?,
                 inputs: SLH,
+                frame: source.config.b.frame,
                 d: &trained(unsup.as_ref(), row)?.d,
                 d_noise: trained(unsup.as_ref(), row)?.d_noise,
                 r: Which::TargetAtSourceShape,
@@ -316,6 +325,7 @@ pub fn transfer(
             _ => RowModules {
                 b: b_of(&src, SLH, &source.name)?,
                 inputs: SLH,
+                frame: source.config.b.frame,
                 d: &trained(weak.as_ref(), row)?.d,
                 d_noise: trained(weak.as_ref(), row)?.d_noise,
                 r: Which::TargetAtSourceShape,
@@ -354,6 +364,10 @@ pub fn transfer(
             samples,
             temperature: config.eval.temperature,
             future_frames: config.eval.future_frames,
+            coords: crate::predict::BCoords {
+                frame: plan.frame,
+                ground: None,
+            },
             device: &device,
         };
         let with_agents = windows.iter().filter(|w| !w.agents.is_empty()).count();

@@ -1,6 +1,9 @@
 //! Windows and agent tracks over a scene's tables, as the training stages read them.
 
 pub(crate) use rdb_core::SceneTables;
+use rdb_core::{FrameAgents, Space};
+
+use crate::{Error, Result};
 
 /// A window of `len` consecutive annotated frames of a scene.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -31,15 +34,30 @@ pub(crate) fn windows_in(scene: usize, frames: usize, len: usize) -> Vec<Window>
 /// One B training sample: every agent seen in a window, its positions and presence.
 #[derive(Debug, Clone)]
 pub(crate) struct AgentTracks {
-    /// Positions `[agents][len]` as (row, col), zero where absent.
+    /// Positions `[agents][len]` in the space the window was read in
+    /// (normalised pixels or metres), zero where absent.
     pub(crate) positions: Vec<Vec<[f32; 2]>>,
     /// Presence `[agents][len]`.
     pub(crate) present: Vec<Vec<bool>>,
 }
 
-/// The tracks of every agent present somewhere in `len` frames from `start`.
-pub(crate) fn agent_tracks(scene: &SceneTables, start: usize, len: usize) -> AgentTracks {
-    let mut ids: Vec<i64> = scene.agents[start..start + len]
+/// The positions of a scene's agents per frame in `space`, or why not.
+pub(crate) fn positions(scene: &SceneTables, space: Space) -> Result<&[FrameAgents]> {
+    match space {
+        Space::Image => Ok(&scene.agents),
+        Space::Ground => scene.ground.as_deref().ok_or_else(|| {
+            Error::Data(format!(
+                "{}: agents without ground-plane positions (no homography), which a B in metres needs",
+                scene.name
+            ))
+        }),
+    }
+}
+
+/// The tracks of every agent present somewhere in `len` frames from
+/// `start`, from a scene's agents `per_frame`.
+pub(crate) fn agent_tracks(per_frame: &[FrameAgents], start: usize, len: usize) -> AgentTracks {
+    let mut ids: Vec<i64> = per_frame[start..start + len]
         .iter()
         .flatten()
         .map(|a| a.0)
@@ -48,7 +66,7 @@ pub(crate) fn agent_tracks(scene: &SceneTables, start: usize, len: usize) -> Age
     ids.dedup();
     let mut positions = vec![vec![[0.0; 2]; len]; ids.len()];
     let mut present = vec![vec![false; len]; ids.len()];
-    for (t, frame) in scene.agents[start..start + len].iter().enumerate() {
+    for (t, frame) in per_frame[start..start + len].iter().enumerate() {
         for (id, row, col) in frame {
             if let Ok(k) = ids.binary_search(id) {
                 positions[k][t] = [*row, *col];
@@ -75,10 +93,12 @@ mod tests {
                 vec![(1, 0.2, 0.2), (2, 0.5, 0.5)],
                 vec![(2, 0.6, 0.6)],
             ],
+            ground: None,
             frames_sha256: String::new(),
             agents_sha256: String::new(),
         };
-        let t = agent_tracks(&scene, 0, 3);
+        assert!(positions(&scene, Space::Ground).is_err());
+        let t = agent_tracks(positions(&scene, Space::Image).unwrap(), 0, 3);
         assert_eq!(
             t.present,
             vec![vec![true, true, false], vec![false, true, true]]

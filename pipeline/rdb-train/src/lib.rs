@@ -18,7 +18,7 @@ use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::prelude::*;
 use rdb_core::fold::{Contract, FOLD_FILE_VERSION, FoldFile, Role, StageEntry, TableHashes};
 use rdb_core::plan::{Unit, UnitKind};
-use rdb_core::{BInputs, SceneTables, TrainConfig};
+use rdb_core::{BInputs, Protocol, SceneTables, Space, TrainConfig};
 use rdb_models::feed::{b_config, d_config, r_config, seed_init};
 use rdb_models::{AgentLstm, InfoVae, MdnRnn, TrainedFold, encode_all};
 
@@ -173,6 +173,10 @@ pub struct TrainPaths {
     pub tables: PathBuf,
     /// The checkpoint root (`checkpoints`).
     pub checkpoints: PathBuf,
+    /// The recordings manifest (`recordings/manifest.toml`): which
+    /// benchmark logs form a fold's benchmark split. A missing file means
+    /// no benchmark split.
+    pub manifest: PathBuf,
     /// The name of the fold's contract (`fold-<name>.json`); none writes
     /// `fold.json`.
     pub contract: Option<String>,
@@ -233,7 +237,7 @@ fn train(
     let mut latents = run.latents(&r.module, Some(&r_adapted.module), &d_plan, &b_plans)?;
     let d = run.d(&d_plan, &latents, &mut reports)?;
     let d_valid = d.module.valid();
-    let bs = run.bs(b_plans, &d_valid, &latents, &mut reports)?;
+    let bs = run.bs(b_plans, &r.module, &d_valid, &latents, &mut reports)?;
     let d_final = if with_b && config.d_adapt.epochs > 0 {
         run.d_adapt(d, &r_adapted, &mut latents, &mut reports)?
     } else {
@@ -260,9 +264,18 @@ fn train(
             r: r_adapted.module,
             d: d_final,
             d_noise: config.d.noise(),
-            b: bs,
+            b: bs_in(&bs, Space::Image),
+            b_ground: bs_in(&bs, Space::Ground),
         },
     })
+}
+
+/// The Bs of `bs` in `space`, in training order.
+fn bs_in(bs: &[(BInputs, Space, AgentLstm)], space: Space) -> Vec<(BInputs, AgentLstm)> {
+    bs.iter()
+        .filter(|(_, s, _)| *s == space)
+        .map(|(i, _, b)| (*i, b.clone()))
+        .collect()
 }
 
 /// The fold's training stages as units of work, in training order (what
@@ -307,8 +320,14 @@ pub fn plan_fold(fold: &str, config: &TrainConfig, paths: &TrainPaths) -> Result
         d_inputs.extend(tables(test, "frames"));
     }
     add(&d.stage, d_inputs);
+    let bench = &run.bench[..];
+    let bench_both = [tables(bench, "frames"), tables(bench, "agents")].concat();
     for b in run.b_plans(&r.key, &d.stage.key)? {
-        add(&b.stage, train_both.clone());
+        let inputs = match b.space {
+            Space::Image => train_both.clone(),
+            Space::Ground => bench_both.clone(),
+        };
+        add(&b.stage, inputs);
     }
     if config.d_adapt.epochs > 0 {
         let da = run.d_adapt_stage(&d.stage.key, &adapt.key);
@@ -405,6 +424,11 @@ struct FoldRun<'a> {
     reporter: &'a dyn Reporter,
     /// The training scenes, then the test scene: D may read all of them.
     scenes: Vec<SceneTables>,
+    /// The benchmark split the ground-plane Bs train on: every benchmark
+    /// log of the manifest but the fold's test set's (the other scenes and
+    /// the extra UCY sequences). Empty when the manifest scores no
+    /// benchmark log in this fold (the robot task).
+    bench: Vec<SceneTables>,
     /// The CPU device, and the same with autodiff for the stages that train.
     plain: Device,
     device: Device,
@@ -425,9 +449,10 @@ struct DPlan<'a> {
     windows: Vec<data::Window>,
 }
 
-/// One B to train: its inputs and its stage.
+/// One B to train: its inputs, its space and its stage.
 struct BPlan<'a> {
     inputs: BInputs,
+    space: Space,
     stage: cache::Stage<'a>,
 }
 
@@ -452,6 +477,10 @@ impl<'a> FoldRun<'a> {
             .map(|s| SceneTables::load(&paths.tables, s))
             .collect::<Result<_, _>>()?;
         scenes.push(SceneTables::load(&paths.tables, fold)?);
+        let bench = benchmark_split(fold, paths)?
+            .iter()
+            .map(|s| SceneTables::load(&paths.tables, s))
+            .collect::<Result<_, _>>()?;
         let plain = rdb_models::cpu_device();
         let device = plain.clone().autodiff();
         Ok(Self {
@@ -461,6 +490,7 @@ impl<'a> FoldRun<'a> {
             force,
             reporter,
             scenes,
+            bench,
             plain,
             device,
         })
@@ -556,7 +586,7 @@ impl<'a> FoldRun<'a> {
         let mut latents = self.latents(&r.module, adapted_r, &d_plan, &b_plans)?;
         let d = self.d(&d_plan, &latents, reports)?;
         if !b_plans.is_empty() {
-            self.bs(b_plans, &d.module.valid(), &latents, reports)?;
+            self.bs(b_plans, &r.module, &d.module.valid(), &latents, reports)?;
         } else if let (true, Some(adapted)) = (stage == Stage::DAdapt.name(), &adapted) {
             self.d_adapt(d, adapted, &mut latents, reports)?;
         }
@@ -655,8 +685,9 @@ impl<'a> FoldRun<'a> {
         DPlan { stage, windows }
     }
 
-    /// B's stages, on the training scenes with D frozen: the configured
-    /// inputs, then each ablation variant as its own cached stage.
+    /// B's stages, with D frozen: the configured inputs, then each
+    /// ablation variant as its own cached stage, in normalised pixels on the
+    /// training scenes, then the same in metres on the benchmark split.
     fn b_plans(&self, r_key: &str, d_key: &str) -> Result<Vec<BPlan<'a>>> {
         let config = self.config;
         let mut variants = vec![config.b.parsed_inputs()?];
@@ -666,23 +697,46 @@ impl<'a> FoldRun<'a> {
                 variants.push(v);
             }
         }
-        let agents: Vec<&str> = self
+        let image: Vec<&str> = self
             .train_scenes()
             .iter()
             .map(|s| s.agents_sha256.as_str())
             .collect();
-        Ok(variants
-            .into_iter()
-            .enumerate()
-            .map(|(i, inputs)| {
-                let settings = serde_json::json!({ "b": config.b.for_inputs(inputs) });
-                let key = Stage::B.key(config.seed, settings, &[r_key, d_key], &agents);
-                let name = b_stage_name(i, inputs);
+        // The benchmark logs' frames are not R's or D's: their latents are
+        // B's inputs, so they key B.
+        let ground: Vec<&str> = self
+            .bench
+            .iter()
+            .flat_map(|s| [s.frames_sha256.as_str(), s.agents_sha256.as_str()])
+            .collect();
+        let spaces: &[Space] = if self.bench.is_empty() {
+            &[Space::Image]
+        } else {
+            &Space::ALL
+        };
+        let mut plans = Vec::new();
+        for &space in spaces {
+            for (i, &inputs) in variants.iter().enumerate() {
+                let mut settings = serde_json::json!({ "b": config.b.for_inputs(inputs) });
+                let tables = match space {
+                    Space::Image => &image,
+                    Space::Ground => {
+                        settings["space"] = serde_json::json!(space);
+                        &ground
+                    }
+                };
+                let key = Stage::B.key(config.seed, settings, &[r_key, d_key], tables);
+                let name = b_stage_name(i, inputs, space);
                 // Batches are known once B's windows are: see `bs`.
                 let stage = self.stage(name, &key, config.b.optim.epochs, 0);
-                BPlan { inputs, stage }
-            })
-            .collect())
+                plans.push(BPlan {
+                    inputs,
+                    space,
+                    stage,
+                });
+            }
+        }
+        Ok(plans)
     }
 
     /// R's latents of the training scenes (and, for a D that trains on them,
@@ -761,38 +815,28 @@ impl<'a> FoldRun<'a> {
         })
     }
 
-    /// Every B, with D frozen. One set of windows serves every B that
-    /// trains: D runs over them once. B never reads the test scene: its
-    /// windows hold positions.
+    /// Every B, with D frozen. One set of windows per space serves every
+    /// B that trains in it: D runs over them once. B never reads the test
+    /// scene: its windows hold positions.
     fn bs(
         &self,
         plans: Vec<BPlan>,
+        r: &InfoVae,
         d: &MdnRnn,
         latents: &[Vec<Vec<f32>>],
         reports: &mut Vec<Reported>,
-    ) -> Result<Vec<(BInputs, AgentLstm)>> {
+    ) -> Result<Vec<(BInputs, Space, AgentLstm)>> {
         let config = self.config;
-        let train = self.train_scenes();
-        let to_train: Vec<BInputs> = plans
-            .iter()
-            .filter(|p| !self.will_reuse(&p.stage, Stage::B))
-            .map(|p| p.inputs)
-            .collect();
-        let windows = if to_train.is_empty() {
-            Vec::new()
-        } else {
-            // D_unsup's noise for B's windows is drawn from the run's seed too.
-            seed_init(&self.plain, config.seed, "b/windows");
-            let hidden = to_train.iter().any(|v| v.hidden);
-            let latents = &latents[..latents.len().min(train.len())];
-            let data = self.d_data(train, latents, config.b.seq_len);
-            stages::b_windows(&data, d, hidden, &self.plain)?
-        };
-        let trained_windows = windows.iter().filter(|w| w.has_agents()).count();
+        let mut windows = Vec::new();
+        for space in Space::ALL {
+            windows.push(self.b_windows(&plans, space, r, d, latents)?);
+        }
+        let of = |space: Space| &windows[if space == Space::Image { 0 } else { 1 }];
         let jobs: Vec<(BPlan, AgentLstm)> = plans
             .into_iter()
             .map(|mut p| {
-                p.stage.batches = stages::batches(trained_windows, config.b.optim.batch);
+                let trained = of(p.space).iter().filter(|w| w.has_agents()).count();
+                p.stage.batches = stages::batches(trained, config.b.optim.batch);
                 seed_init(&self.device, config.seed, Stage::B.name());
                 let init = b_config(config, p.inputs).init(&self.device);
                 (p, init)
@@ -807,22 +851,80 @@ impl<'a> FoldRun<'a> {
         let trained = stages::run_longest_first(
             jobs,
             side_by_side,
-            |(p, _)| (p.inputs.hidden, p.inputs.latent),
+            |(p, _)| (p.space == Space::Ground, p.inputs.hidden, p.inputs.latent),
             |(p, init)| {
                 let clip = GradientClippingConfig::Norm(config.b.clip as f32);
                 let optimizer = AdamConfig::new().with_grad_clipping(Some(clip));
                 let run = self.run(&p.stage, Stage::B);
-                stages::fit_b(&run, &config.b, optimizer, init, &windows, p.inputs)
-                    .map(|(b, report)| (p.inputs, b.valid(), report))
+                let view = stages::BView::of(&config.b, p.space);
+                stages::fit_b(
+                    &run,
+                    &config.b,
+                    optimizer,
+                    init,
+                    of(p.space),
+                    p.inputs,
+                    view,
+                )
+                .map(|(b, report)| (p.inputs, p.space, b.valid(), report))
             },
         );
         let mut bs = Vec::new();
         for t in trained {
-            let (inputs, b, report) = t?;
-            reports.push((Role::B { inputs }, json(&b_config(config, inputs)), report));
-            bs.push((inputs, b));
+            let (inputs, space, b, report) = t?;
+            let role = Role::B { inputs, space };
+            reports.push((role, json(&b_config(config, inputs)), report));
+            bs.push((inputs, space, b));
         }
         Ok(bs)
+    }
+
+    /// The windows the Bs of `plans` in `space` train on, empty when none
+    /// of them trains: the training scenes' (with their `latents`) in
+    /// normalised pixels, the benchmark split's (encoded by `r` here) in
+    /// metres.
+    fn b_windows(
+        &self,
+        plans: &[BPlan],
+        space: Space,
+        r: &InfoVae,
+        d: &MdnRnn,
+        latents: &[Vec<Vec<f32>>],
+    ) -> Result<Vec<stages::BWindow>> {
+        let config = self.config;
+        let to_train: Vec<BInputs> = plans
+            .iter()
+            .filter(|p| p.space == space && !self.will_reuse(&p.stage, Stage::B))
+            .map(|p| p.inputs)
+            .collect();
+        if to_train.is_empty() {
+            return Ok(Vec::new());
+        }
+        let hidden = to_train.iter().any(|v| v.hidden);
+        // D_unsup's noise for B's windows is drawn from the run's seed too.
+        seed_init(
+            &self.plain,
+            config.seed,
+            &format!("b/windows{}", space.stage_suffix()),
+        );
+        let (scenes, encoded);
+        let latents = match space {
+            Space::Image => {
+                scenes = self.train_scenes();
+                &latents[..latents.len().min(scenes.len())]
+            }
+            Space::Ground => {
+                scenes = &self.bench[..];
+                let r = r.valid();
+                encoded = scenes
+                    .iter()
+                    .map(|s| encode_all(&r, &s.images, &self.plain))
+                    .collect::<Result<Vec<_>, _>>()?;
+                &encoded[..]
+            }
+        };
+        let data = self.d_data(scenes, latents, config.b.seq_len);
+        stages::b_windows(&data, d, hidden, space, &self.plain)
     }
 
     /// D adapted's windows: over the test scene's adaptation frames.
@@ -979,30 +1081,100 @@ pub fn test_scores(
     };
     seed_init(&device, config.seed, "b/test_windows");
     let hidden = models.b.iter().any(|(v, _)| v.hidden);
-    let windows = stages::b_windows(&data, &models.d, hidden, &device)?;
+    let windows = stages::b_windows(&data, &models.d, hidden, Space::Image, &device)?;
+    let view = stages::BView::of(&config.b, Space::Image);
     models
         .b
         .iter()
         .enumerate()
         .map(|(i, (inputs, b))| {
-            let scores = stages::b_scores(b, &windows, *inputs, config.b.seq_len, &device)?;
-            Ok((b_stage_name(i, *inputs), scores))
+            let scores = stages::b_scores(b, &windows, *inputs, view, config.b.seq_len, &device)?;
+            Ok((b_stage_name(i, *inputs, Space::Image), scores))
         })
         .collect()
 }
 
-/// The stage name of the `i`-th B of a run: `b` for the configured inputs,
-/// then `b_s`, `b_s_l`, `b_s_h` for the ablation variants.
-fn b_stage_name(i: usize, v: BInputs) -> &'static str {
-    if i == 0 {
-        Stage::B.name()
-    } else {
-        v.ablation_stage()
+/// The stage name of the `i`-th B of a run in `space`: `b` for the
+/// configured inputs, then `b_s`, `b_s_l`, `b_s_h` for the ablation
+/// variants; in metres the same with `_ground` (`b_ground`, `b_s_ground`).
+fn b_stage_name(i: usize, v: BInputs, space: Space) -> &'static str {
+    match (space, i == 0) {
+        (Space::Image, true) => Stage::B.name(),
+        (Space::Image, false) => v.ablation_stage(),
+        (Space::Ground, true) => "b_ground",
+        (Space::Ground, false) => match (v.latent, v.hidden) {
+            (false, false) => "b_s_ground",
+            (true, false) => "b_s_l_ground",
+            (false, true) => "b_s_h_ground",
+            (true, true) => "b_s_l_h_ground",
+        },
     }
 }
+
+/// The benchmark logs a fold's ground-plane Bs train on: every benchmark
+/// log of the manifest that is not scored in the fold, when some log is
+/// (so never one of the test scene's sequences); none otherwise.
+fn benchmark_split(fold: &str, paths: &TrainPaths) -> Result<Vec<String>> {
+    if !paths.manifest.exists() {
+        return Ok(Vec::new());
+    }
+    let manifest = rdb_core::Manifest::load(&paths.manifest)?;
+    let bench: Vec<&rdb_core::SceneEntry> = manifest
+        .scene
+        .iter()
+        .filter(|s| s.protocol == Protocol::Benchmark)
+        .collect();
+    if !bench.iter().any(|s| s.test_set.as_deref() == Some(fold)) {
+        return Ok(Vec::new());
+    }
+    Ok(bench
+        .iter()
+        .filter(|s| s.test_set.as_deref() != Some(fold))
+        .map(|s| s.name.clone())
+        .collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_folds_benchmark_split_is_the_standard_one_without_its_test_scene() {
+        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let paths = TrainPaths {
+            tables: root.join("recordings/tables"),
+            checkpoints: root.join("checkpoints"),
+            manifest: root.join("recordings/manifest.toml"),
+            contract: None,
+        };
+        let manifest = rdb_core::Manifest::load(&paths.manifest).unwrap();
+        let test_set = |name: &str| {
+            let entry = manifest.scene.iter().find(|s| s.name == name).unwrap();
+            entry.test_set.clone()
+        };
+        let mut sizes = Vec::new();
+        for fold in ["eth", "hotel", "univ", "zara01", "zara02"] {
+            let split = benchmark_split(fold, &paths).unwrap();
+            assert!(
+                split.iter().all(|s| test_set(s).as_deref() != Some(fold)),
+                "{fold}: {split:?}"
+            );
+            // The extra UCY sequences train every fold but the one they belong to.
+            for extra in ["zara03_bench", "uni_examples_bench"] {
+                assert!(split.iter().any(|s| s == extra), "{fold}: {split:?}");
+            }
+            assert_eq!(
+                split.iter().any(|s| s == "students001_bench"),
+                fold != "univ",
+                "students001 is UNIV's: {fold}: {split:?}"
+            );
+            sizes.push(split.len());
+        }
+        // Eight benchmark logs: seven train each fold, but univ's two sequences.
+        assert_eq!(sizes, [7, 7, 6, 7, 7]);
+        // The robot task's fold has no benchmark log, and so no split.
+        assert!(benchmark_split("robot_acw", &paths).unwrap().is_empty());
+    }
 
     #[test]
     fn stages_parse_by_name_and_run_in_order() {

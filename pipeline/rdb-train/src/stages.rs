@@ -19,6 +19,7 @@ use crate::cache::{Stage, StageReport, run};
 use crate::data::{self, SceneTables, Window};
 use crate::{Error, Result};
 use rdb_core::config::{BConfig, BInputs, OptimConfig};
+use rdb_core::{AgentFrame, BFrame, Space};
 use rdb_models::feed::epoch_seed;
 use rdb_models::{frames_tensor, host_floats};
 
@@ -260,13 +261,19 @@ impl BWindow {
 
 /// Precomputes B's windows: `l_t` from frozen R latents and, when `hidden`,
 /// `h_t` from D (run from a zero state at each window's start, as the
-/// authors do).
+/// authors do); the tracks in `space` (D always reads normalised pixels).
 pub(crate) fn b_windows(
     d: &DData,
     frozen: &MdnRnn,
     hidden: bool,
+    space: Space,
     device: &Device,
 ) -> Result<Vec<BWindow>> {
+    let positions: Vec<&[rdb_core::FrameAgents]> = d
+        .scenes
+        .iter()
+        .map(|s| data::positions(s, space))
+        .collect::<Result<_>>()?;
     let windows = data::windows(d.scenes, d.seq_len + 1);
     let t = d.seq_len;
     let mut out = Vec::with_capacity(windows.len());
@@ -284,11 +291,47 @@ pub(crate) fn b_windows(
             out.push(BWindow {
                 latent: l[i * l_per..(i + 1) * l_per].to_vec(),
                 hidden: h[i * h_per..(i + 1) * h_per].to_vec(),
-                tracks: data::agent_tracks(&d.scenes[w.scene], w.start, t + 1),
+                tracks: data::agent_tracks(positions[w.scene], w.start, t + 1),
             });
         }
     }
     Ok(out)
+}
+
+/// How a B sees its windows' tracks: in which space and frame, and which
+/// step is the last observed one, whose position and heading fix an
+/// agent's frame (the step before the rolled ones).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BView {
+    pub(crate) space: Space,
+    pub(crate) frame: BFrame,
+    pub(crate) reference: usize,
+}
+
+impl BView {
+    /// The view of a B trained with `config` in `space`.
+    pub(crate) fn of(config: &BConfig, space: Space) -> Self {
+        let observe = config.seq_len.saturating_sub(config.rollout).max(1);
+        Self {
+            space,
+            frame: config.frame,
+            reference: observe - 1,
+        }
+    }
+
+    /// `track` (absent where `present` is false) in B's coordinates.
+    fn local(&self, track: &[[f32; 2]], present: &[bool]) -> Vec<[f32; 2]> {
+        let world: Vec<Option<[f64; 2]>> = track
+            .iter()
+            .zip(present)
+            .map(|(p, &here)| here.then(|| [f64::from(p[0]), f64::from(p[1])]))
+            .collect();
+        let f = AgentFrame::of(self.frame, self.space, &world, self.reference);
+        world
+            .iter()
+            .map(|p| p.map_or([0.0; 2], |p| f.to_local(p).map(|v| v as f32)))
+            .collect()
+    }
 }
 
 /// Trains B with D frozen, on every agent of each window.
@@ -299,6 +342,7 @@ pub(crate) fn fit_b(
     model: AgentLstm,
     windows: &[BWindow],
     inputs: BInputs,
+    view: BView,
 ) -> Result<(AgentLstm, StageReport)> {
     let (t, rollout, weight) = (config.seq_len, config.rollout, config.rollout_weight);
     let usable: Vec<&BWindow> = windows.iter().filter(|w| w.has_agents()).collect();
@@ -315,7 +359,7 @@ pub(crate) fn fit_b(
                 .as_ref()
                 .map(|a| chunk.iter().map(|&k| a[k]).collect::<Vec<_>>());
             let (features, scene, next, mask) =
-                b_batch(&batch, angles.as_deref(), inputs, t, ctx.device);
+                b_batch(&batch, angles.as_deref(), inputs, view, t, ctx.device);
             Ok(m.rollout_loss(features, scene, next, mask, rollout, weight))
         })
     })
@@ -348,6 +392,7 @@ fn b_batch(
     windows: &[&BWindow],
     angles: Option<&[f64]>,
     inputs: BInputs,
+    view: BView,
     t: usize,
     device: &Device,
 ) -> (Tensor<3>, Option<Tensor<3>>, Tensor<3>, Tensor<3>) {
@@ -361,6 +406,7 @@ fn b_batch(
                 Some(a) => p.iter().map(|&q| turned(q, a[i])).collect(),
                 None => Cow::Borrowed(p),
             };
+            let p = view.local(&p, present);
             for step in 0..t {
                 let previous = (step > 0 && present[step - 1]).then(|| p[step - 1]);
                 if present[step] {
@@ -398,6 +444,7 @@ pub(crate) fn b_scores(
     model: &AgentLstm,
     windows: &[BWindow],
     inputs: BInputs,
+    view: BView,
     t: usize,
     device: &Device,
 ) -> Result<crate::BScores> {
@@ -405,7 +452,7 @@ pub(crate) fn b_scores(
     let (mut nll, mut error, mut count) = (0.0, 0.0, 0.0);
     let (mut active, mut rows) = (0.0, 0.0);
     for chunk in usable.chunks(64) {
-        let (features, scene, next, mask) = b_batch(chunk, None, inputs, t, device);
+        let (features, scene, next, mask) = b_batch(chunk, None, inputs, view, t, device);
         let scored = f64::from(mask.clone().sum().into_scalar::<f32>());
         let n = features.dims()[0] as f64;
         if let Some(a) = scene.clone().and_then(|s| model.scene_activity(s)) {
@@ -428,7 +475,7 @@ pub(crate) fn b_scores(
     }
     Ok(crate::BScores {
         nll: nll / count,
-        step_error: error / count / f64::from(OFFSET_SCALE),
+        step_error: error / count / f64::from(OFFSET_SCALE) * view.space.unit(),
         scene_activity: model.uses_scene().then(|| active / rows),
     })
 }
@@ -503,9 +550,11 @@ mod tests {
             .with_hidden(8)
             .init(&device);
         let all = windows(150, t, latent);
-        let chunked = b_scores(&b, &all, all_inputs, t, &device).unwrap().nll;
+        let chunked = b_scores(&b, &all, all_inputs, SCENE, t, &device)
+            .unwrap()
+            .nll;
         let refs: Vec<&BWindow> = all.iter().filter(|w| w.has_agents()).collect();
-        let (features, scene, next, mask) = b_batch(&refs, None, all_inputs, t, &device);
+        let (features, scene, next, mask) = b_batch(&refs, None, all_inputs, SCENE, t, &device);
         let (g, _) = b.forward(features, scene, None);
         let whole = f64::from(b.loss(&g, next, mask).into_scalar::<f32>());
         assert!(
@@ -513,7 +562,7 @@ mod tests {
             "{chunked} against {whole}"
         );
         let empty = &windows(3, t, latent)[..1];
-        assert!(b_scores(&b, empty, all_inputs, t, &device).is_err());
+        assert!(b_scores(&b, empty, all_inputs, SCENE, t, &device).is_err());
     }
 
     #[test]
@@ -531,8 +580,8 @@ mod tests {
                 .all(|a| (0.0..std::f64::consts::TAU).contains(a))
         );
         let host = |x: Tensor<3>| host_floats(x).unwrap();
-        let (f0, _, n0, m0) = b_batch(&refs, None, inputs, 4, &device);
-        let (f1, _, n1, m1) = b_batch(&refs, Some(&angles), inputs, 4, &device);
+        let (f0, _, n0, m0) = b_batch(&refs, None, inputs, SCENE, 4, &device);
+        let (f1, _, n1, m1) = b_batch(&refs, Some(&angles), inputs, SCENE, 4, &device);
         assert_eq!(host(m0), host(m1));
         let lengths = |v: Vec<f32>| -> Vec<f32> { v.chunks(2).map(|d| d[0].hypot(d[1])).collect() };
         let (before, after) = (lengths(host(n0.clone())), lengths(host(n1.clone())));
@@ -545,6 +594,49 @@ mod tests {
         // Half a turn about the centre.
         let p = turned([0.2, 0.4], std::f64::consts::PI);
         assert!((p[0] - 0.8).abs() < 1e-6 && (p[1] - 0.6).abs() < 1e-6);
+    }
+
+    /// The protocol's own frame in normalised pixels: what B read before frames.
+    const SCENE: BView = BView {
+        space: Space::Image,
+        frame: BFrame::Scene,
+        reference: 0,
+    };
+
+    #[test]
+    fn in_the_agents_frame_a_turned_window_reads_the_same() {
+        let device = rdb_models::cpu_device();
+        let all = windows(6, 4, 2);
+        let refs: Vec<&BWindow> = all.iter().filter(|w| w.has_agents()).collect();
+        let inputs = BInputs::parse("s").unwrap();
+        let angles = turns(7, "b", 0, refs.len());
+        let agent = BView {
+            frame: BFrame::Agent,
+            reference: 2,
+            ..SCENE
+        };
+        let host = |x: Tensor<3>| host_floats(x).unwrap();
+        let (f0, _, n0, _) = b_batch(&refs, None, inputs, agent, 4, &device);
+        let (f1, _, n1, _) = b_batch(&refs, Some(&angles), inputs, agent, 4, &device);
+        let same = |a: Vec<f32>, b: Vec<f32>| a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-3);
+        assert!(same(host(f0.clone()), host(f1)));
+        assert!(same(host(n0.clone()), host(n1)));
+        // At the reference step every present agent sits at the origin.
+        let f = host(f0);
+        let at_reference: Vec<&[f32]> = f
+            .chunks(4 * AGENT_FEATURES)
+            .map(|agent| &agent[2 * AGENT_FEATURES..2 * AGENT_FEATURES + 2])
+            .collect();
+        assert!(
+            at_reference
+                .iter()
+                .all(|p| p[0].abs() < 1e-6 && p[1].abs() < 1e-6)
+        );
+        let (_, _, s0, _) = b_batch(&refs, None, inputs, SCENE, 4, &device);
+        assert!(
+            !same(host(n0), host(s0)),
+            "the agent frame turns the targets"
+        );
     }
 
     #[test]

@@ -30,6 +30,10 @@ pub(crate) struct TrainCommand {
     /// Checkpoint root.
     #[arg(long, default_value = "checkpoints")]
     checkpoints: PathBuf,
+    /// The recordings manifest: its benchmark logs outside the fold's test
+    /// set are the split the benchmark protocol's Bs train on, in metres.
+    #[arg(long, default_value = "recordings/manifest.toml")]
+    manifest: PathBuf,
     /// Score B on this scene's windows instead of the test scene's (a
     /// training scene, say, to compare).
     #[arg(long)]
@@ -63,6 +67,7 @@ impl TrainCommand {
         let paths = TrainPaths {
             tables: self.tables.clone(),
             checkpoints: self.checkpoints.clone(),
+            manifest: self.manifest.clone(),
             contract: self.contract.clone(),
         };
         let folds: Vec<String> = if self.fold == "all" {
@@ -129,6 +134,7 @@ impl TrainCommand {
             "--checkpoints".into(),
             self.checkpoints.display().to_string(),
         ]);
+        args.extend(["--manifest".into(), self.manifest.display().to_string()]);
         if let Some(c) = &self.contract {
             args.extend(["--contract".into(), c.clone()]);
         }

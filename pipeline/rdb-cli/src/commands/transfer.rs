@@ -82,6 +82,7 @@ impl TransferCommand {
         let train = TrainPaths {
             tables: paths.tables.clone(),
             checkpoints: paths.checkpoints.clone(),
+            manifest: paths.manifest.clone(),
             contract: None,
         };
         let mut table = Vec::new();
