@@ -279,6 +279,37 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
     );
     let run = reports.join("a");
     let m = read_json(&run.join("metrics.json"));
+    // The benchmark's Bs trained in metres on the other benchmark log, zara02's.
+    let fold = read_json(&contract);
+    let spaces: Vec<(&str, &str)> = fold["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["role"]["kind"] == "b")
+        .map(|s| {
+            (
+                s["stage"].as_str().unwrap(),
+                s["role"]["space"].as_str().unwrap(),
+            )
+        })
+        .collect();
+    for (stage, space) in [
+        ("b", "image"),
+        ("b_s", "image"),
+        ("b_ground", "ground"),
+        ("b_s_ground", "ground"),
+    ] {
+        assert!(
+            spaces.contains(&(stage, space)),
+            "{stage} in {space}: {spaces:?}"
+        );
+    }
+    assert!(
+        fold["tables"].get("zara02_bench").is_some()
+            && fold["tables"].get("zara01_bench").is_none(),
+        "the benchmark split is the other scene's log: {}",
+        fold["tables"]
+    );
 
     // The layout of metrics.json.
     for (protocol, horizons) in [("paper", &["8", "12"][..]), ("benchmark", &["12"][..])] {

@@ -254,7 +254,7 @@ fn train(
         &contract.path(&paths.checkpoints, fold),
         fold,
         config,
-        &run.scenes,
+        run.scenes.iter().chain(&run.bench),
         &reports,
     )?;
     Ok(FoldReport {
@@ -1000,12 +1000,13 @@ fn json<C: serde::Serialize>(config: &C) -> serde_json::Value {
 }
 
 /// Writes the fold's contract last, once every stage it names is complete,
-/// so that a report never reads a fold half trained.
-fn write_contract(
+/// so that a report never reads a fold half trained; `scenes` are every
+/// scene a stage read (the fold's and the benchmark split's).
+fn write_contract<'a>(
     path: &std::path::Path,
     fold: &str,
     config: &TrainConfig,
-    scenes: &[SceneTables],
+    scenes: impl Iterator<Item = &'a SceneTables>,
     stages: &[(Role, serde_json::Value, StageReport)],
 ) -> Result<()> {
     let relative = |p: &std::path::Path| {
@@ -1018,7 +1019,6 @@ fn write_contract(
         fold: fold.to_string(),
         config: config.clone(),
         tables: scenes
-            .iter()
             .map(|s| {
                 let hashes = TableHashes {
                     frames_sha256: s.frames_sha256.clone(),
