@@ -11,10 +11,12 @@ use serde_json::Value;
 use super::train::{TINY, fixture, train_args_with};
 use super::{fails, ok, s};
 
-/// TINY with B's ablation variants (the default list) and a small evaluation.
+/// TINY with B's ablation variants of Table II and a small evaluation.
 fn config(dir: &Path) -> PathBuf {
-    let text = TINY.replace("ablations = []\n", "")
-        + "[eval]\nsamples = 4\ntemperature = 0.21\ntemperature_sweep = [0.21, 1.0]\nsweep_stride = 8\n";
+    let text = TINY.replace(
+        "ablations = []\n",
+        "ablations = [\"s\", \"s,l\", \"s,h\"]\n",
+    ) + "[eval]\nsamples = 4\ntemperature = 0.21\ntemperature_sweep = [0.21, 1.0]\nsweep_stride = 8\n";
     let path = dir.join("report.toml");
     std::fs::write(&path, text).unwrap();
     path

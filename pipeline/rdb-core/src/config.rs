@@ -38,7 +38,7 @@ pub struct TrainConfig {
     /// B on the training scenes, D frozen.
     pub b: BConfig,
     /// Further B variants trained beside `b.inputs` for the ablation
-    /// (`s` is the paper's B-LSTM).
+    /// (`s` is the paper's B-LSTM; Table II adds `s,l` and `s,h`).
     pub ablations: Vec<String>,
     /// Prediction and scoring.
     pub eval: EvalConfig,
@@ -223,7 +223,7 @@ impl Default for TrainConfig {
                 },
                 seq_len: BConfig::paper_seq_len(),
             },
-            ablations: ["s", "s,l", "s,h"].map(String::from).to_vec(),
+            ablations: vec!["s".to_string()],
             eval: EvalConfig {
                 samples: 20,
                 temperature: 0.21,
