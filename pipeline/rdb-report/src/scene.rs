@@ -15,7 +15,8 @@ pub(crate) struct EvalScene {
     pub(crate) name: String,
     /// The protocol this log serves.
     pub(crate) protocol: Protocol,
-    /// Agents in normalised pixels (row/H, col/W): what the models read.
+    /// Agents in normalised pixels (row/H, col/W): what D reads, and the
+    /// paper and robot protocols' Bs (the benchmark's read `coords`).
     pub(crate) norm: Tracks,
     /// The same agents and frames in the protocol's coordinates.
     pub(crate) coords: Tracks,
