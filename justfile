@@ -9,7 +9,7 @@ set shell := ["bash", "-euo", "pipefail", "-c"]
 # as the one `just build-tch` makes.
 rdb := env_var_or_default("RDB", "cargo run --quiet --bin rdb --")
 
-# The robot task's layout family, `paper` or `untied` (docs/robot.md):
+# The robot task's layout family, `paper`, `untied` or `drawn` (docs/robot.md):
 # `just layouts=untied robot` trains and reports the untied layouts' fold.
 layouts := "paper"
 robot_task := if layouts == "paper" { "robot" } else { "robot-" + layouts }
@@ -24,10 +24,11 @@ ingest: simulate
     {{rdb}} ingest
     {{rdb}} frames
 
-# Write the simulated gripper recordings of both layout families (recordings/robot).
+# Write the simulated gripper recordings of every layout family (recordings/robot).
 simulate:
     {{rdb}} simulate robot
     {{rdb}} simulate robot --layouts untied
+    {{rdb}} simulate robot --layouts drawn
 
 # Ingest one scene folder of your own: just ingest-scene DIR NAME
 ingest-scene dir name:

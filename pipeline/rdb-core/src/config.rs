@@ -352,17 +352,22 @@ pub enum Task {
     /// --layouts untied`), whose training colour orders turn both ways:
     /// `robot_untied1`..`4` train, `robot_untied_acw` tests.
     RobotUntied,
+    /// The gripper recordings of the drawn layouts (`rdb simulate robot
+    /// --layouts drawn`): sixteen mixed colour orders `robot_drawn01`..`16`
+    /// train, `robot_drawn_acw` (the untied family's test recording) tests.
+    RobotDrawn,
 }
 
 impl Task {
-    /// The task named `name` (`crowd`, `robot`, `robot-untied`).
+    /// The task named `name` (`crowd`, `robot`, `robot-untied`, `robot-drawn`).
     pub fn parse(name: &str) -> Result<Self> {
         match name {
             "crowd" => Ok(Self::Crowd),
             "robot" => Ok(Self::Robot),
             "robot-untied" => Ok(Self::RobotUntied),
+            "robot-drawn" => Ok(Self::RobotDrawn),
             other => Err(Error::Config(format!(
-                "task {other:?}: expected crowd, robot or robot-untied"
+                "task {other:?}: expected crowd, robot, robot-untied or robot-drawn"
             ))),
         }
     }
@@ -375,6 +380,7 @@ impl Task {
             Self::Crowd => &[],
             Self::Robot => &[ROBOT],
             Self::RobotUntied => &[ROBOT, include_str!("../tasks/robot_untied.toml")],
+            Self::RobotDrawn => &[ROBOT, include_str!("../tasks/robot_drawn.toml")],
         }
     }
 }
@@ -703,6 +709,17 @@ mod tests {
             },
             c,
             "the untied task is the robot task on other scenes"
+        );
+        let drawn = TrainConfig::load(Task::RobotDrawn, None, &["r.epochs=1".into()]).unwrap();
+        assert_eq!(drawn.scenes.len(), 17);
+        assert_eq!(drawn.scenes[0], "robot_drawn01");
+        assert_eq!(
+            TrainConfig {
+                scenes: c.scenes.clone(),
+                ..drawn
+            },
+            c,
+            "the drawn task is the robot task on other scenes"
         );
         assert_eq!((c.r.latent, c.max_agents, c.r.optim.epochs), (32, 1, 1));
         assert_eq!(c.ablations, vec!["s".to_string()]);

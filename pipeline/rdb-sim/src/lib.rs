@@ -6,7 +6,8 @@
 //! gears so that the visiting order runs clockwise around the table, the
 //! fifth anticlockwise; the untied layouts ([`Layouts::Untied`]) train on
 //! orders that turn both ways, so that colour order and turning direction
-//! come apart.
+//! come apart, and the drawn layouts ([`Layouts::Drawn`]) on sixteen such
+//! orders drawn from the seed.
 //! Each configuration is written as the MCAP recording a robot logger would
 //! produce: a camera channel of `foxglove.RawImage` and a gripper position
 //! channel in pixels. Everything is drawn from the seed: same seed, same bytes.
@@ -18,6 +19,7 @@ use std::path::{Path, PathBuf};
 use foxglove::messages::{RawImage, Timestamp};
 use image::{Rgb, RgbImage};
 use imageproc::drawing::{draw_filled_circle_mut, draw_line_segment_mut};
+use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -38,7 +40,7 @@ pub const GEAR_COLORS: [[u8; 3]; 5] = [
     [160, 60, 190], // purple
 ];
 
-/// Which family of table layouts the five configurations come from.
+/// Which family of table layouts the configurations come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Layouts {
@@ -54,7 +56,20 @@ pub enum Layouts {
     /// the way round (`untied_acw`), as the paper's: only the colour rule
     /// reaches the test.
     Untied,
+    /// [`DRAWN_CONFIGURATIONS`] training configurations whose colour orders
+    /// are drawn from the seed among the mixed ones (`drawn01`..), each a
+    /// quarter-sized share of the untied family's training frames, tested
+    /// on the untied family's own `untied_acw`: so many layouts that
+    /// memorising each costs more than reading the colours.
+    Drawn,
 }
+
+/// Training configurations of [`Layouts::Drawn`].
+pub const DRAWN_CONFIGURATIONS: usize = 16;
+
+/// The rng stream of the test configuration, the same in every family so
+/// that the untied and drawn families share it.
+const TEST_STREAM: u64 = 4;
 
 impl Layouts {
     /// The name in the recordings' metadata and on the command line.
@@ -62,39 +77,66 @@ impl Layouts {
         match self {
             Self::Paper => "paper",
             Self::Untied => "untied",
+            Self::Drawn => "drawn",
         }
     }
 
-    /// The configurations' names, the test one last.
-    pub fn names(self) -> [&'static str; 5] {
+    /// How many training configurations the family has.
+    pub fn training_configurations(self) -> usize {
         match self {
-            Self::Paper => ["cw1", "cw2", "cw3", "cw4", "acw"],
-            Self::Untied => ["untied1", "untied2", "untied3", "untied4", "untied_acw"],
+            Self::Paper | Self::Untied => 4,
+            Self::Drawn => DRAWN_CONFIGURATIONS,
         }
     }
 
-    /// The ring slot of each colour, per configuration, in fifths of a turn
-    /// anticlockwise on screen. The paper's run backwards round the ring
-    /// (clockwise) in training and forwards in the test; the untied ones mix
-    /// steps of +1, -1 and ±2 slots, each training order turning both ways.
-    fn slots(self, i: usize) -> [i32; 5] {
+    /// The ring slot of each colour of training configuration `i`, in
+    /// fifths of a turn anticlockwise on screen. The paper's run backwards
+    /// round the ring (clockwise); the untied ones mix steps of +1, -1 and
+    /// ±2 slots, each training order turning both ways; the drawn ones are
+    /// any order but the two that run one way all round.
+    fn slots(self, i: usize, rng: &mut ChaCha8Rng) -> [i32; 5] {
         // Negative, not 4, 3, ...: the same angles to the last bit as the
         // recordings made before the untied layouts existed.
         const PAPER_CW: [i32; 5] = [0, -1, -2, -3, -4];
-        const ACW: [i32; 5] = [0, 1, 2, 3, 4];
         const UNTIED: [[i32; 5]; 4] = [
             [0, 2, 1, 4, 3],
             [0, 1, 3, 2, 4],
             [0, 3, 4, 2, 1],
             [0, 4, 2, 3, 1],
         ];
-        match (self, i) {
-            (_, 4) => ACW,
-            (Self::Paper, _) => PAPER_CW,
-            (Self::Untied, i) => UNTIED[i],
+        match self {
+            Self::Paper => PAPER_CW,
+            Self::Untied => UNTIED[i],
+            Self::Drawn => loop {
+                let mut slots = [0, 1, 2, 3, 4];
+                slots[1..].shuffle(rng);
+                if slots != ACW && slots != [0, 4, 3, 2, 1] {
+                    break slots;
+                }
+            },
+        }
+    }
+
+    /// Name of training configuration `i`.
+    fn training_name(self, i: usize) -> String {
+        match self {
+            Self::Paper => format!("cw{}", i + 1),
+            Self::Untied => format!("untied{}", i + 1),
+            Self::Drawn => format!("drawn{:02}", i + 1),
+        }
+    }
+
+    /// The family whose test configuration this one tests on, and its name.
+    fn test(self) -> (Self, &'static str) {
+        match self {
+            Self::Paper => (Self::Paper, "acw"),
+            Self::Untied | Self::Drawn => (Self::Untied, "untied_acw"),
         }
     }
 }
+
+/// Every test configuration's slots: anticlockwise all the way round.
+const ACW: [i32; 5] = [0, 1, 2, 3, 4];
 
 impl std::str::FromStr for Layouts {
     type Err = String;
@@ -103,7 +145,10 @@ impl std::str::FromStr for Layouts {
         match s {
             "paper" => Ok(Self::Paper),
             "untied" => Ok(Self::Untied),
-            other => Err(format!("layouts {other:?}: expected paper or untied")),
+            "drawn" => Ok(Self::Drawn),
+            other => Err(format!(
+                "layouts {other:?}: expected paper, untied or drawn"
+            )),
         }
     }
 }
@@ -113,7 +158,9 @@ impl std::str::FromStr for Layouts {
 pub struct SimConfig {
     /// Seed of every random draw.
     pub seed: u64,
-    /// Frames per configuration.
+    /// Frames of the test configuration, and of the training ones together
+    /// divided by four (the paper's and the untied families' four training
+    /// configurations have this many each).
     pub frames: usize,
     /// Side of the square camera image in pixels.
     pub size: u32,
@@ -144,38 +191,64 @@ impl Default for SimConfig {
 /// One table layout.
 #[derive(Debug, Clone, Serialize)]
 pub struct Configuration {
-    /// Recording name (`cw1`..`cw4`, `acw`; `untied1`..`untied4`, `untied_acw`).
+    /// Recording name (`cw1`..`cw4`, `acw`; `untied1`..`untied4`,
+    /// `untied_acw`; `drawn01`..).
     pub name: String,
+    /// The family whose recording this is, in its metadata.
+    pub layouts: Layouts,
+    /// Frames of its recording.
+    pub frames: usize,
     /// Gear centres (row, col) in visiting order.
     pub gears: [(f64, f64); 5],
 }
 
-/// The five configurations of a seed, the test one last: the gears on a
-/// jittered ring, each colour at its slot of [`Layouts`].
+/// A family's configurations, the test one last: the gears on a jittered
+/// ring, each colour at its slot of [`Layouts`].
 pub fn configurations(sim: &SimConfig) -> Vec<Configuration> {
-    sim.layouts
-        .names()
-        .iter()
-        .enumerate()
-        .map(|(i, name)| {
-            let mut rng =
-                ChaCha8Rng::seed_from_u64(sim.seed.wrapping_mul(1_000_003).wrapping_add(i as u64));
-            let slots = sim.layouts.slots(i);
-            let c = f64::from(sim.size) / 2.0;
-            let phase = rng.random::<f64>() * TAU;
-            let gears = std::array::from_fn(|k| {
-                // Screen angle: increasing phi turns anticlockwise (row grows downwards).
-                let phi =
-                    phase + TAU / 5.0 * f64::from(slots[k]) + (rng.random::<f64>() - 0.5) * 0.35;
-                let r = c * (0.58 + (rng.random::<f64>() - 0.5) * 0.12);
-                (c - r * phi.sin(), c + r * phi.cos())
-            });
+    let n = sim.layouts.training_configurations();
+    // The drawn family's streams start after the test's, so that no training
+    // configuration shares the test's ring.
+    let first = match sim.layouts {
+        Layouts::Drawn => TEST_STREAM + 1,
+        Layouts::Paper | Layouts::Untied => 0,
+    };
+    let mut configs: Vec<Configuration> = (0..n)
+        .map(|i| {
+            let mut rng = stream_rng(sim, first + i as u64);
+            let slots = sim.layouts.slots(i, &mut rng);
             Configuration {
-                name: (*name).to_string(),
-                gears,
+                name: sim.layouts.training_name(i),
+                layouts: sim.layouts,
+                frames: sim.frames * 4 / n,
+                gears: ring(sim, slots, &mut rng),
             }
         })
-        .collect()
+        .collect();
+    let (family, name) = sim.layouts.test();
+    let mut rng = stream_rng(sim, TEST_STREAM);
+    configs.push(Configuration {
+        name: name.to_string(),
+        layouts: family,
+        frames: sim.frames,
+        gears: ring(sim, ACW, &mut rng),
+    });
+    configs
+}
+
+fn stream_rng(sim: &SimConfig, stream: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(sim.seed.wrapping_mul(1_000_003).wrapping_add(stream))
+}
+
+/// The gear centres of a ring whose colours sit at `slots`.
+fn ring(sim: &SimConfig, slots: [i32; 5], rng: &mut ChaCha8Rng) -> [(f64, f64); 5] {
+    let c = f64::from(sim.size) / 2.0;
+    let phase = rng.random::<f64>() * TAU;
+    std::array::from_fn(|k| {
+        // Screen angle: increasing phi turns anticlockwise (row grows downwards).
+        let phi = phase + TAU / 5.0 * f64::from(slots[k]) + (rng.random::<f64>() - 0.5) * 0.35;
+        let r = c * (0.58 + (rng.random::<f64>() - 0.5) * 0.12);
+        (c - r * phi.sin(), c + r * phi.cos())
+    })
 }
 
 /// The gear reached first from gear `k` turning round the table centre,
@@ -232,10 +305,10 @@ pub fn gripper_path(
     sim: &SimConfig,
     rng: &mut ChaCha8Rng,
 ) -> Vec<(f64, f64)> {
-    let mut path = Vec::with_capacity(sim.frames);
+    let mut path = Vec::with_capacity(config.frames);
     let mut at = 0usize;
     let noise = |rng: &mut ChaCha8Rng| (rng.random::<f64>() - 0.5) * 0.6;
-    while path.len() < sim.frames {
+    while path.len() < config.frames {
         let (r0, c0) = config.gears[at];
         for _ in 0..sim.hover_steps {
             path.push((r0 + noise(rng), c0 + noise(rng)));
@@ -255,7 +328,7 @@ pub fn gripper_path(
         }
         at = next;
     }
-    path.truncate(sim.frames);
+    path.truncate(config.frames);
     path
 }
 
@@ -367,7 +440,7 @@ pub fn simulate(config: &Configuration, sim: &SimConfig, path: &Path) -> rdb_log
     let mut info = BTreeMap::new();
     info.insert("seed".to_string(), sim.seed.to_string());
     info.insert("configuration".to_string(), config.name.clone());
-    info.insert("layouts".to_string(), sim.layouts.name().to_string());
+    info.insert("layouts".to_string(), config.layouts.name().to_string());
     info.insert(
         "gears_rowcol".to_string(),
         serde_json::to_string(&config.gears).unwrap_or_default(),
@@ -399,7 +472,7 @@ pub fn simulate(config: &Configuration, sim: &SimConfig, path: &Path) -> rdb_log
     file.finish()
 }
 
-/// Writes all five configurations into `dir` (`<name>.mcap`), in parallel.
+/// Writes all the family's configurations into `dir` (`<name>.mcap`), in parallel.
 pub fn simulate_all(dir: &Path, sim: &SimConfig) -> rdb_log::Result<Vec<PathBuf>> {
     configurations(sim)
         .par_iter()
@@ -419,10 +492,14 @@ pub fn layouts_picture(sim: &SimConfig) -> RgbImage {
     let scale = 2u32;
     let side = sim.size * scale;
     let gap = 8;
-    let width = configs.len() as u32 * (side + gap) - gap;
-    let mut out = RgbImage::from_pixel(width, side, Rgb([255, 255, 255]));
+    // Rows of at most six panels, the test configuration last.
+    let columns = configs.len().min(6) as u32;
+    let rows = (configs.len() as u32).div_ceil(columns);
+    let (width, height) = (columns * (side + gap) - gap, rows * (side + gap) - gap);
+    let mut out = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
     let background = table(sim);
     for (i, config) in configs.iter().enumerate() {
+        let (column, row) = (i as u32 % columns, i as u32 / columns);
         let far = (-100.0, -100.0);
         let panel = image::imageops::resize(
             &render(&background, config, far, sim.size),
@@ -430,12 +507,12 @@ pub fn layouts_picture(sim: &SimConfig) -> RgbImage {
             side,
             image::imageops::FilterType::Nearest,
         );
-        let x0 = i as u32 * (side + gap);
-        image::imageops::replace(&mut out, &panel, i64::from(x0), 0);
+        let (x0, y0) = (column * (side + gap), row * (side + gap));
+        image::imageops::replace(&mut out, &panel, i64::from(x0), i64::from(y0));
         let at = |(row, col): (f64, f64)| {
             (
                 x0 as f32 + (col * f64::from(scale)) as f32,
-                (row * f64::from(scale)) as f32,
+                y0 as f32 + (row * f64::from(scale)) as f32,
             )
         };
         for k in 0..5 {
@@ -566,6 +643,63 @@ mod tests {
             .unwrap();
         assert_eq!(meta["layouts"], "untied");
         assert_eq!(meta["configuration"], "untied2");
+    }
+
+    #[test]
+    fn drawn_layouts_are_many_mixed_orders_tested_on_the_untied_test_itself() {
+        let dir = tempfile::tempdir().unwrap();
+        let drawn = SimConfig {
+            layouts: Layouts::Drawn,
+            ..small()
+        };
+        let configs = configurations(&drawn);
+        assert_eq!(configs.len(), DRAWN_CONFIGURATIONS + 1);
+        assert_eq!(configs[0].name, "drawn01");
+        let training = &configs[..DRAWN_CONFIGURATIONS];
+        assert!(training.iter().all(|c| order(c, drawn.size) == "mixed"));
+        assert!(training.iter().all(|c| c.frames == drawn.frames / 4));
+        let share = untied_share(&configs, drawn.size);
+        assert!(share > 0.4, "{share}");
+        // More distinct colour orders than the untied family's four.
+        let mut orders: Vec<Vec<i64>> = training
+            .iter()
+            .map(|c| {
+                let c0 = f64::from(drawn.size) / 2.0;
+                let a0 = (c0 - c.gears[0].0).atan2(c.gears[0].1 - c0);
+                c.gears
+                    .iter()
+                    .map(|&(r, col)| {
+                        let a = (c0 - r).atan2(col - c0) - a0;
+                        (a.rem_euclid(TAU) / (TAU / 5.0)).round() as i64 % 5
+                    })
+                    .collect()
+            })
+            .collect();
+        orders.sort();
+        orders.dedup();
+        assert!(orders.len() > 8, "{orders:?}");
+        // The test recording is the untied family's, to the byte.
+        let untied = SimConfig {
+            layouts: Layouts::Untied,
+            ..small()
+        };
+        let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
+        simulate(&configs[DRAWN_CONFIGURATIONS], &drawn, &a).unwrap();
+        simulate(&configurations(&untied)[4], &untied, &b).unwrap();
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        let meta = |path: &Path| {
+            rdb_log::McapRecording::open(path)
+                .unwrap()
+                .metadata("simulation")
+                .unwrap()
+                .unwrap()
+        };
+        simulate(&configs[2], &drawn, &a).unwrap();
+        assert_eq!(meta(&a)["layouts"], "drawn");
+        assert_eq!(meta(&a)["configuration"], "drawn03");
+        // Same seed, same layouts.
+        let again = configurations(&drawn);
+        assert!(configs.iter().zip(&again).all(|(x, y)| x.gears == y.gears));
     }
 
     #[test]

@@ -33,7 +33,7 @@ pub(crate) struct ReportCommand {
 /// What a report reads: the config the folds were trained with, tables, logs, checkpoints.
 #[derive(Debug, clap::Args)]
 pub(crate) struct ReportInputs {
-    /// The task whose defaults apply: `crowd` (the ETH/UCY folds) or `robot` (fold robot_acw).
+    /// The task whose defaults apply: `crowd` (the ETH/UCY folds), `robot` (fold robot_acw), `robot-untied` or `robot-drawn` (docs/robot.md).
     #[arg(long, default_value = "crowd")]
     task: String,
     /// A TOML file overriding the task's default config (the one the folds were trained with).

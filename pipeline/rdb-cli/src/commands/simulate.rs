@@ -7,7 +7,7 @@ use crate::progress::print_table;
 /// Simulated recordings.
 #[derive(Debug, clap::Subcommand)]
 pub(crate) enum SimulateCommand {
-    /// The tabletop gripper task: five configurations, four clockwise, one anticlockwise.
+    /// The tabletop gripper task: training configurations and an anticlockwise test one.
     Robot(RobotArgs),
 }
 
@@ -19,14 +19,15 @@ pub(crate) struct RobotArgs {
     /// Seed of every random draw.
     #[arg(long, default_value_t = rdb_sim::SimConfig::default().seed)]
     seed: u64,
-    /// Frames per configuration.
+    /// Frames of the test configuration; the training ones share four times as many.
     #[arg(long, default_value_t = rdb_sim::SimConfig::default().frames)]
     frames: usize,
     /// Camera image side in pixels.
     #[arg(long, default_value_t = rdb_sim::SimConfig::default().size)]
     size: u32,
-    /// The table layouts: `paper` (four clockwise, one anticlockwise) or
-    /// `untied` (training orders that turn both ways; docs/robot.md).
+    /// The table layouts: `paper` (four clockwise, one anticlockwise),
+    /// `untied` (training orders that turn both ways) or `drawn` (sixteen
+    /// such orders drawn from the seed); docs/robot.md.
     #[arg(long, default_value = "paper")]
     layouts: rdb_sim::Layouts,
 }
@@ -56,7 +57,7 @@ impl SimulateCommand {
                 vec![
                     c.name.clone(),
                     rdb_sim::order(c, sim.size).to_string(),
-                    sim.frames.to_string(),
+                    c.frames.to_string(),
                     p.display().to_string(),
                 ]
             })

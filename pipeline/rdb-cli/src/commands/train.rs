@@ -12,7 +12,7 @@ pub(crate) struct TrainCommand {
     /// The test scene of the leave-one-out fold, or `all` for every fold.
     #[arg(long, default_value = "zara01")]
     fold: String,
-    /// The task whose defaults apply: `crowd` (the ETH/UCY folds) or `robot` (fold robot_acw).
+    /// The task whose defaults apply: `crowd` (the ETH/UCY folds), `robot` (fold robot_acw), `robot-untied` or `robot-drawn` (docs/robot.md).
     #[arg(long, default_value = "crowd")]
     task: String,
     /// A TOML file overriding the task's default config.

@@ -24,7 +24,7 @@ pub(crate) struct TransferCommand {
     /// A TOML file overriding the crowd task's default config.
     #[arg(long)]
     crowd_config: Option<PathBuf>,
-    /// The robot task: `robot` (the paper's layouts) or `robot-untied`.
+    /// The robot task: `robot` (the paper's layouts), `robot-untied` or `robot-drawn`.
     #[arg(long, default_value = "robot")]
     robot_task: String,
     /// A TOML file overriding the robot task's default config.
