@@ -145,11 +145,18 @@ pub struct BConfig {
     /// training scenes' walking directions.
     #[serde(default)]
     pub rotate: bool,
-    /// The frame B reads and predicts in: `scene` (the protocol's axes) or
-    /// `agent` (origin at the agent's last observed position, +x along its
-    /// last heading; an agent standing still keeps the scene's axes).
+    /// The frame the paper protocol's Bs (normalised pixels) read and
+    /// predict in: `scene` (the protocol's axes) or `agent` (origin at the
+    /// agent's last observed position, +x along its last heading; an agent
+    /// standing still keeps the scene's axes).
     #[serde(default)]
     pub frame: crate::BFrame,
+    /// The frame of the benchmark protocol's Bs (ground-plane metres):
+    /// `agent` by default, since each camera's world origin is its own and a
+    /// B in the scene's axes reads positions no other camera shares
+    /// (docs/experiments/13).
+    #[serde(default = "BConfig::agent_frame")]
+    pub ground_frame: crate::BFrame,
     /// Gradient clipping by global norm.
     pub clip: f64,
     /// Optimisation.
@@ -215,6 +222,7 @@ impl Default for TrainConfig {
                 rollout_weight: 1.0,
                 rotate: false,
                 frame: crate::BFrame::Scene,
+                ground_frame: crate::BFrame::Agent,
                 clip: 10.0,
                 optim: OptimConfig {
                     epochs: 6,
@@ -324,6 +332,18 @@ impl BConfig {
 
     fn unit() -> f64 {
         1.0
+    }
+
+    fn agent_frame() -> crate::BFrame {
+        crate::BFrame::Agent
+    }
+
+    /// The frame of the Bs that train in `space`.
+    pub fn frame_in(&self, space: crate::Space) -> crate::BFrame {
+        match space {
+            crate::Space::Image => self.frame,
+            crate::Space::Ground => self.ground_frame,
+        }
     }
 
     /// The settings of the B that reads `inputs`. B(s) has no scene
@@ -691,6 +711,18 @@ mod tests {
                 None => assert!(doc.contains(&format!("`{section}`")), "{section}"),
             }
         }
+    }
+
+    #[test]
+    fn the_bs_in_metres_read_the_agents_frame_and_the_pixel_bs_the_scenes() {
+        use crate::{BFrame, Space};
+        let c = TrainConfig::default();
+        assert_eq!(c.b.frame_in(Space::Image), BFrame::Scene);
+        assert_eq!(c.b.frame_in(Space::Ground), BFrame::Agent);
+        let set = ["b.ground_frame=\"scene\"".to_string()];
+        let scene = TrainConfig::load(Task::Crowd, None, &set).unwrap();
+        assert_eq!(scene.b.frame_in(Space::Ground), BFrame::Scene);
+        assert_eq!(scene.b.frame_in(Space::Image), BFrame::Scene);
     }
 
     #[test]

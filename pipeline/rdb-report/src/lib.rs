@@ -201,7 +201,7 @@ fn forecasts(
                     ))
                 })?;
             let coords = BCoords {
-                frame: config.b.frame,
+                frame: config.b.frame_in(space),
                 ground: match space {
                     Space::Image => None,
                     Space::Ground => Some(scene.homography()?),

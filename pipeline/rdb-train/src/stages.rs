@@ -314,7 +314,7 @@ impl BView {
         let observe = config.seq_len.saturating_sub(config.rollout).max(1);
         Self {
             space,
-            frame: config.frame,
+            frame: config.frame_in(space),
             reference: observe - 1,
         }
     }
