@@ -29,7 +29,7 @@ where
         source: e,
     })?;
     let tmp = tempfile::Builder::new()
-        .prefix(".rdb-partial-")
+        .prefix(PARTIAL_PREFIX)
         .tempfile_in(dir)
         .map_err(|e| Error::Io {
             op: "create a temporary file in",
@@ -45,6 +45,41 @@ where
     tmp.persist(path).map_err(|e| io("rename into", e.error))?;
     Ok(value)
 }
+
+/// Removes the temporary files that [`write_atomic`] left in `dir` when its
+/// process was killed mid-write (a lost node, a killed run): the one run
+/// that owns `dir` calls it before it writes there again.
+pub fn remove_partials(dir: &Path) -> Result<()> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => {
+            return Err(Error::Io {
+                op: "list",
+                path: dir.to_path_buf(),
+                source: e,
+            });
+        }
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        let partial = entry
+            .file_name()
+            .to_string_lossy()
+            .starts_with(PARTIAL_PREFIX);
+        if partial && path.is_file() {
+            std::fs::remove_file(&path).map_err(|e| Error::Io {
+                op: "remove",
+                path: path.clone(),
+                source: e,
+            })?;
+        }
+    }
+    Ok(())
+}
+
+/// The name prefix of [`write_atomic`]'s temporary files.
+pub const PARTIAL_PREFIX: &str = ".rdb-partial-";
 
 /// Temporary files are created private (0600); outputs are for everyone to
 /// read, like any file the user's tools write.
@@ -76,6 +111,20 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "good");
         let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
         assert_eq!(leftovers.len(), 1, "the temporary file is removed");
+    }
+
+    #[test]
+    fn a_killed_writers_temporary_files_are_removed_and_nothing_else() {
+        let dir = tempfile::tempdir().unwrap();
+        let left = dir.path().join(format!("{PARTIAL_PREFIX}x1"));
+        std::fs::write(&left, "half").unwrap();
+        std::fs::write(dir.path().join("state.json"), "{}").unwrap();
+        std::fs::create_dir(dir.path().join(".epoch-3.partial")).unwrap();
+        remove_partials(dir.path()).unwrap();
+        assert!(!left.exists());
+        assert!(dir.path().join("state.json").exists());
+        assert!(dir.path().join(".epoch-3.partial").exists());
+        remove_partials(&dir.path().join("absent")).unwrap();
     }
 
     #[test]

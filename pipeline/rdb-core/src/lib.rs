@@ -28,7 +28,7 @@ pub mod tables;
 pub mod topics;
 
 pub use agents::{AgentState, AgentStates};
-pub use atomic::{publish_permissions, write_atomic};
+pub use atomic::{PARTIAL_PREFIX, publish_permissions, remove_partials, write_atomic};
 pub use color::agent_rgb;
 pub use config::{BInputs, Task, TrainConfig};
 pub use error::{Error, Result};

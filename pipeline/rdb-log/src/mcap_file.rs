@@ -40,7 +40,7 @@ impl McapFile {
         };
         std::fs::create_dir_all(&dir).map_err(|e| io("create folder", e))?;
         let tmp = tempfile::Builder::new()
-            .prefix(".rdb-partial-")
+            .prefix(rdb_core::PARTIAL_PREFIX)
             .suffix(".mcap")
             .tempfile_in(&dir)
             .map_err(|e| io("create a temporary file in", e))?;

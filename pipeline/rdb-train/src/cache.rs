@@ -206,6 +206,8 @@ pub(crate) fn run<M: Module>(
     if force && stage.dir.exists() {
         std::fs::remove_dir_all(&stage.dir).map_err(io("remove", &stage.dir))?;
     }
+    // A run killed mid-write (a lost node) left its temporary files here.
+    rdb_core::remove_partials(&stage.dir)?;
     let mut state = read_state(&stage.dir)
         .filter(|s| s.key == stage.key && s.epochs == stage.epochs && s.epochs_done <= s.epochs)
         .unwrap_or(StageState {
