@@ -57,10 +57,10 @@ pub enum Layouts {
     /// reaches the test.
     Untied,
     /// [`DRAWN_CONFIGURATIONS`] training configurations whose colour orders
-    /// are drawn from the seed among the mixed ones (`drawn01`..), each a
-    /// quarter-sized share of the untied family's training frames, tested
-    /// on the untied family's own `untied_acw`: so many layouts that
-    /// memorising each costs more than reading the colours.
+    /// are drawn from the seed among the mixed ones (`drawn01`..), each with
+    /// a quarter of an untied configuration's frames, tested on the untied
+    /// family's own `untied_acw`: so many layouts that memorising each
+    /// costs more than reading the colours.
     Drawn,
 }
 
