@@ -470,3 +470,63 @@ fn train_stage_trains_one_planned_unit_after_its_upstream() {
     let contract = |root: &Path| std::fs::read(root.join("zara01/fold.json")).unwrap();
     assert!(contract(&ck) == contract(&whole), "the same contract");
 }
+
+/// `b.validation`: B alone retrains; each B keeps the epoch of its lowest
+/// validation loss, and the contract names that epoch's weights.
+#[test]
+fn b_validation_keeps_the_epoch_of_the_lowest_validation_loss() {
+    let tables = &fixture().tables;
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    train(tables, &ck, &[]);
+    let validate = ["--set", "b.validation=0.2", "--set", "b.epochs=5"];
+    assert_eq!(
+        outcomes(&train(tables, &ck, &validate)),
+        ["cached", "cached", "cached", "trained"]
+    );
+    let contract: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ck.join("zara01/fold.json")).unwrap())
+            .unwrap();
+    let bs: Vec<&serde_json::Value> = contract["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["role"]["kind"] == "b")
+        .collect();
+    assert_eq!(bs.len(), 2, "B in pixels and in metres");
+    for b in bs {
+        let losses: Vec<f64> = b["validation_losses"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(losses.len(), 5);
+        assert!(losses.iter().all(|l| l.is_finite()), "{losses:?}");
+        let best = (0..5)
+            .min_by(|&i, &j| losses[i].total_cmp(&losses[j]))
+            .unwrap();
+        let dir = ck.join("zara01").join(b["dir"].as_str().unwrap());
+        assert_eq!(
+            b["record"].as_str().unwrap(),
+            format!(
+                "{}/epoch-{}/model.bpk",
+                b["dir"].as_str().unwrap(),
+                best + 1
+            )
+        );
+        assert!(dir.join(format!("epoch-{}/model.bpk", best + 1)).exists());
+        assert!(
+            dir.join("epoch-5/optim.bpk").exists(),
+            "the last epoch stays for a resume"
+        );
+        let state: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("state.json")).unwrap())
+                .unwrap();
+        assert_eq!(b["weights_sha256"], state["weights_sha256"][best]);
+        let csv = std::fs::read_to_string(dir.join("losses.csv")).unwrap();
+        assert!(csv.starts_with("epoch,loss,validation_loss\n"), "{csv}");
+    }
+    let err = fails(&train_args(tables, &ck, &["--set", "b.validation=0.5"]));
+    assert!(err.contains("b.validation = 0.5"), "{err}");
+}

@@ -166,6 +166,12 @@ pub struct BConfig {
     /// the predicted steps (16 or 20), longer than D's `seq_len`.
     #[serde(default = "BConfig::paper_seq_len")]
     pub seq_len: usize,
+    /// The share of each training log's frames, at its end, that B does not
+    /// train on but scores after every epoch; the epoch of the lowest
+    /// training loss there is the one kept. 0 trains on every frame and
+    /// keeps the last epoch.
+    #[serde(default)]
+    pub validation: f64,
 }
 
 impl Default for TrainConfig {
@@ -230,6 +236,7 @@ impl Default for TrainConfig {
                     lr: 3e-3,
                 },
                 seq_len: BConfig::paper_seq_len(),
+                validation: 0.0,
             },
             ablations: vec!["s".to_string()],
             eval: EvalConfig {
@@ -491,6 +498,12 @@ impl TrainConfig {
             return Err(Error::Config(format!(
                 "b.rollout = {}: must be fewer than b.seq_len = {} steps, so B observes at least one",
                 config.b.rollout, config.b.seq_len
+            )));
+        }
+        if !(0.0..0.5).contains(&config.b.validation) {
+            return Err(Error::Config(format!(
+                "b.validation = {}: must be a share of each training log's frames in [0, 0.5)",
+                config.b.validation
             )));
         }
         if !(config.b.rollout_weight >= 0.0 && config.b.rollout_weight.is_finite()) {

@@ -87,9 +87,10 @@ pub struct StageEntry {
     pub key: String,
     /// Its checkpoint folder, relative to the contract file's folder.
     pub dir: PathBuf,
-    /// The saved record of the final weights, relative to the contract file's folder.
+    /// The saved record of the kept weights (the last epoch's, or the one
+    /// validation chose), relative to the contract file's folder.
     pub record: PathBuf,
-    /// SHA-256 of the final weights, as the stage's `state.json` records it.
+    /// SHA-256 of the kept weights, as the stage's `state.json` records it.
     pub weights_sha256: String,
     /// The module's Burn `Config`, as JSON: with the record it rebuilds the module.
     pub module: serde_json::Value,
@@ -97,6 +98,10 @@ pub struct StageEntry {
     pub epochs: usize,
     /// Mean training loss of each epoch.
     pub losses: Vec<f64>,
+    /// Loss on the validation windows after each epoch, for a B trained
+    /// with `b.validation`; the kept epoch is the first of the lowest.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub validation_losses: Vec<f64>,
 }
 
 /// The SHA-256 of one scene's two tables, as training read them.

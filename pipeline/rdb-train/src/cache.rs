@@ -47,9 +47,14 @@ pub struct StageReport {
     pub final_loss: f64,
     /// Mean training loss of every epoch.
     pub losses: Vec<f64>,
-    /// The final weights' record (`<dir>/epoch-<epochs>/model.bpk`).
+    /// Loss on the validation windows after every epoch; empty for a
+    /// stage that keeps its last epoch.
+    pub validation_losses: Vec<f64>,
+    /// The epoch kept: the last, or the one of the lowest validation loss.
+    pub kept_epoch: usize,
+    /// The kept weights' record (`<dir>/epoch-<kept_epoch>/model.bpk`).
     pub record: PathBuf,
-    /// SHA-256 of the final weights (see `rdb_models::weights_sha256`).
+    /// SHA-256 of the kept weights (see `rdb_models::weights_sha256`).
     pub weights_sha256: String,
     /// Wall time in this run.
     pub seconds: f64,
@@ -62,8 +67,42 @@ struct StageState {
     epochs: usize,
     epochs_done: usize,
     losses: Vec<f64>,
+    /// Validation loss after each epoch, for a stage that validates.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    validation_losses: Vec<f64>,
     /// SHA-256 of the weights after each epoch (see `weights_sha256`).
     weights_sha256: Vec<String>,
+}
+
+impl StageState {
+    /// The epoch to keep after `done` epochs: the first of the lowest
+    /// validation loss, or the last when the stage does not validate.
+    fn kept_epoch(&self) -> usize {
+        let best = self
+            .validation_losses
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(i, _)| i + 1);
+        best.unwrap_or(self.epochs_done)
+    }
+}
+
+/// One epoch's scores: its mean training loss and, for a stage that
+/// validates, its loss on the validation windows.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct EpochLoss {
+    pub(crate) train: f64,
+    pub(crate) validation: Option<f64>,
+}
+
+impl From<f64> for EpochLoss {
+    fn from(train: f64) -> Self {
+        Self {
+            train,
+            validation: None,
+        }
+    }
 }
 
 /// Everything a stage's weights depend on, and so its cache key: an
@@ -194,13 +233,14 @@ fn save_epoch<M: Module>(
 
 /// Runs a stage: reuses a complete checkpoint, resumes an interrupted one,
 /// or trains from `model` and `optim`; `epoch(model, optim, e)` trains one
-/// epoch and returns its mean loss.
+/// epoch and returns its losses. The weights handed on are the kept
+/// epoch's (see [`StageState::kept_epoch`]).
 pub(crate) fn run<M: Module>(
     stage: &Stage,
     force: bool,
     mut model: M,
     mut optim: ModuleOptimizer,
-    mut epoch: impl FnMut(M, &mut ModuleOptimizer, usize) -> Result<(M, f64)>,
+    mut epoch: impl FnMut(M, &mut ModuleOptimizer, usize) -> Result<(M, EpochLoss)>,
 ) -> Result<(M, StageReport)> {
     let start = Instant::now();
     if force && stage.dir.exists() {
@@ -216,16 +256,13 @@ pub(crate) fn run<M: Module>(
             epochs: stage.epochs,
             epochs_done: 0,
             losses: Vec::new(),
+            validation_losses: Vec::new(),
             weights_sha256: Vec::new(),
         });
     let done = state.epochs_done;
     if done > 0 {
-        let path = stage.model_path(done);
-        model = model.try_load_file(&path).map_err(|e| Error::Checkpoint {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
-        let opath = path.with_file_name("optim.bpk");
+        model = load(model, &stage.model_path(done))?;
+        let opath = stage.model_path(done).with_file_name("optim.bpk");
         optim = optim.load(&opath).map_err(|e| Error::Checkpoint {
             path: opath.clone(),
             message: e.to_string(),
@@ -246,7 +283,8 @@ pub(crate) fn run<M: Module>(
         model = trained;
         save_epoch(stage, e + 1, &model, &optim)?;
         state.epochs_done = e + 1;
-        state.losses.push(loss);
+        state.losses.push(loss.train);
+        state.validation_losses.extend(loss.validation);
         state
             .weights_sha256
             .push(rdb_models::weights_sha256(&model));
@@ -254,29 +292,30 @@ pub(crate) fn run<M: Module>(
             &stage.dir.join("state.json"),
             &serde_json::to_string_pretty(&state).map_err(|err| Error::Data(err.to_string()))?,
         )?;
-        let csv: String = std::iter::once("epoch,loss\n".to_string())
-            .chain(
-                state
-                    .losses
-                    .iter()
-                    .enumerate()
-                    .map(|(i, l)| format!("{},{l}\n", i + 1)),
-            )
-            .collect();
-        write_text(&stage.dir.join("losses.csv"), &csv)?;
-        // Only the latest epoch is kept: it is all a resume needs.
-        let previous = stage.dir.join(format!("epoch-{e}"));
-        if e > 0 && previous.exists() {
-            std::fs::remove_dir_all(&previous).map_err(io("remove", &previous))?;
+        write_text(&stage.dir.join("losses.csv"), &losses_csv(&state))?;
+        // Only the latest epoch, which a resume needs, and the kept one stay.
+        let kept = state.kept_epoch();
+        for old in 1..=e {
+            let folder = stage.dir.join(format!("epoch-{old}"));
+            if old != kept && folder.exists() {
+                std::fs::remove_dir_all(&folder).map_err(io("remove", &folder))?;
+            }
         }
-        stage.reporter.epoch_done(stage.name, e, loss);
+        stage.reporter.epoch_done(stage.name, e, loss.train);
     }
     // A stage of no epochs hands on the weights it started from; they get a
     // record all the same, so that every stage's final weights are a file.
     if stage.epochs == 0 && !stage.model_path(0).exists() {
         save_epoch(stage, 0, &model, &optim)?;
     }
-    let weights_sha256 = match state.weights_sha256.last() {
+    let kept = state.kept_epoch();
+    if kept != state.epochs_done {
+        model = load(model, &stage.model_path(kept))?;
+    }
+    let weights_sha256 = match kept
+        .checked_sub(1)
+        .and_then(|i| state.weights_sha256.get(i))
+    {
         Some(h) => h.clone(),
         None => rdb_models::weights_sha256(&model),
     };
@@ -288,12 +327,39 @@ pub(crate) fn run<M: Module>(
         epochs: stage.epochs,
         final_loss: state.losses.last().copied().unwrap_or(f64::NAN),
         losses: state.losses,
-        record: stage.model_path(stage.epochs),
+        validation_losses: state.validation_losses,
+        kept_epoch: kept,
+        record: stage.model_path(kept),
         weights_sha256,
         seconds: start.elapsed().as_secs_f64(),
     };
     stage.reporter.stage_done(&report);
     Ok((model, report))
+}
+
+fn load<M: Module>(model: M, path: &Path) -> Result<M> {
+    model.try_load_file(path).map_err(|e| Error::Checkpoint {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+/// `losses.csv`: each epoch's training loss, and its validation loss where
+/// the stage validates.
+fn losses_csv(state: &StageState) -> String {
+    let validates = !state.validation_losses.is_empty();
+    let mut csv = String::from(if validates {
+        "epoch,loss,validation_loss\n"
+    } else {
+        "epoch,loss\n"
+    });
+    for (i, l) in state.losses.iter().enumerate() {
+        match state.validation_losses.get(i).filter(|_| validates) {
+            Some(v) => csv.push_str(&format!("{},{l},{v}\n", i + 1)),
+            None => csv.push_str(&format!("{},{l}\n", i + 1)),
+        }
+    }
+    csv
 }
 
 #[cfg(test)]
@@ -310,6 +376,24 @@ mod tests {
             upstream: vec!["u"],
             tables: vec!["t"],
         }
+    }
+
+    #[test]
+    fn the_kept_epoch_is_the_first_of_the_lowest_validation_loss() {
+        let mut state = StageState {
+            stage: "b".into(),
+            key: "k".into(),
+            epochs: 4,
+            epochs_done: 4,
+            losses: vec![3.0, 2.0, 1.5, 1.0],
+            validation_losses: Vec::new(),
+            weights_sha256: Vec::new(),
+        };
+        assert_eq!(state.kept_epoch(), 4);
+        assert_eq!(losses_csv(&state), "epoch,loss\n1,3\n2,2\n3,1.5\n4,1\n");
+        state.validation_losses = vec![2.5, 2.0, 2.0, 2.2];
+        assert_eq!(state.kept_epoch(), 2);
+        assert!(losses_csv(&state).starts_with("epoch,loss,validation_loss\n1,3,2.5\n"));
     }
 
     #[test]

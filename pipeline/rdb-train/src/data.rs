@@ -31,6 +31,33 @@ pub(crate) fn windows_in(scene: usize, frames: usize, len: usize) -> Vec<Window>
         .collect()
 }
 
+/// `windows` of `len` frames over `scenes` parted into those B trains on
+/// and those it validates on: a scene's validation windows lie in the last
+/// `share` of its frames (at least one window's), its training windows
+/// wholly before them (the windows across the boundary are in neither, so
+/// no frame is in both).
+pub(crate) fn split_validation(
+    windows: &[Window],
+    frames: &[usize],
+    len: usize,
+    share: f64,
+) -> (Vec<Window>, Vec<Window>) {
+    let boundary = |scene: usize| {
+        let n = frames[scene];
+        n - ((n as f64 * share).round() as usize).max(len).min(n)
+    };
+    let (mut train, mut validation) = (Vec::new(), Vec::new());
+    for &w in windows {
+        let b = boundary(w.scene);
+        if share == 0.0 || w.start + len <= b {
+            train.push(w);
+        } else if w.start >= b {
+            validation.push(w);
+        }
+    }
+    (train, validation)
+}
+
 /// One B training sample: every agent seen in a window, its positions and presence.
 #[derive(Debug, Clone)]
 pub(crate) struct AgentTracks {
@@ -107,6 +134,29 @@ mod tests {
         assert_eq!(
             windows(&[scene], 2),
             vec![Window { scene: 0, start: 0 }, Window { scene: 0, start: 1 }]
+        );
+    }
+
+    #[test]
+    fn validation_windows_end_each_scene_and_share_no_frame_with_training() {
+        let frames = [100, 40];
+        let all: Vec<Window> = [0, 1]
+            .iter()
+            .flat_map(|&s| windows_in(s, frames[s], 9))
+            .collect();
+        let (train, validation) = split_validation(&all, &frames, 9, 0.1);
+        for s in [0, 1] {
+            let boundary = frames[s] - (frames[s] / 10).max(9);
+            let last_trained = train.iter().filter(|w| w.scene == s).map(|w| w.start + 9);
+            assert_eq!(last_trained.max(), Some(boundary));
+            let first_validated = validation.iter().filter(|w| w.scene == s).map(|w| w.start);
+            assert_eq!(first_validated.min(), Some(boundary));
+        }
+        // The windows across each boundary (8 per scene) are dropped.
+        assert_eq!(train.len() + validation.len(), all.len() - 16);
+        assert_eq!(
+            split_validation(&all, &frames, 9, 0.0),
+            (all.clone(), Vec::new())
         );
     }
 }

@@ -545,6 +545,7 @@ impl<'a> FoldRun<'a> {
             stage,
             force: self.forced(s),
             device: &self.device,
+            plain: &self.plain,
             seed: self.config.seed,
         }
     }
@@ -718,6 +719,13 @@ impl<'a> FoldRun<'a> {
         for &space in spaces {
             for (i, &inputs) in variants.iter().enumerate() {
                 let mut settings = serde_json::json!({ "b": config.b.for_inputs(inputs) });
+                // Unset, `b.validation` stays out of the key, so that the
+                // checkpoints trained before it existed are still found.
+                if config.b.validation == 0.0
+                    && let Some(b) = settings["b"].as_object_mut()
+                {
+                    b.remove("validation");
+                }
                 let tables = match space {
                     Space::Image => &image,
                     Space::Ground => {
@@ -835,7 +843,7 @@ impl<'a> FoldRun<'a> {
         let jobs: Vec<(BPlan, AgentLstm)> = plans
             .into_iter()
             .map(|mut p| {
-                let trained = of(p.space).iter().filter(|w| w.has_agents()).count();
+                let trained = of(p.space).train.iter().filter(|w| w.has_agents()).count();
                 p.stage.batches = stages::batches(trained, config.b.optim.batch);
                 seed_init(&self.device, config.seed, Stage::B.name());
                 let init = b_config(config, p.inputs).init(&self.device);
@@ -879,10 +887,10 @@ impl<'a> FoldRun<'a> {
         Ok(bs)
     }
 
-    /// The windows the Bs of `plans` in `space` train on, empty when none
-    /// of them trains: the training scenes' (with their `latents`) in
-    /// normalised pixels, the benchmark split's (encoded by `r` here) in
-    /// metres.
+    /// The windows the Bs of `plans` in `space` train and validate on,
+    /// empty when none of them trains: the training scenes' (with their
+    /// `latents`) in normalised pixels, the benchmark split's (encoded by
+    /// `r` here) in metres.
     fn b_windows(
         &self,
         plans: &[BPlan],
@@ -890,7 +898,7 @@ impl<'a> FoldRun<'a> {
         r: &InfoVae,
         d: &MdnRnn,
         latents: &[Vec<Vec<f32>>],
-    ) -> Result<Vec<stages::BWindow>> {
+    ) -> Result<stages::BSets> {
         let config = self.config;
         let to_train: Vec<BInputs> = plans
             .iter()
@@ -898,7 +906,10 @@ impl<'a> FoldRun<'a> {
             .map(|p| p.inputs)
             .collect();
         if to_train.is_empty() {
-            return Ok(Vec::new());
+            return Ok(stages::BSets {
+                train: Vec::new(),
+                validation: Vec::new(),
+            });
         }
         let hidden = to_train.iter().any(|v| v.hidden);
         // D_unsup's noise for B's windows is drawn from the run's seed too.
@@ -924,7 +935,20 @@ impl<'a> FoldRun<'a> {
             }
         };
         let data = self.d_data(scenes, latents, config.b.seq_len);
-        stages::b_windows(&data, d, hidden, space, &self.plain)
+        let len = config.b.seq_len + 1;
+        let frames: Vec<usize> = scenes.iter().map(SceneTables::len).collect();
+        let (train, validation) = data::split_validation(
+            &data::windows(scenes, len),
+            &frames,
+            len,
+            config.b.validation,
+        );
+        let b_windows =
+            |w: &[data::Window]| stages::b_windows(&data, w, d, hidden, space, &self.plain);
+        Ok(stages::BSets {
+            train: b_windows(&train)?,
+            validation: b_windows(&validation)?,
+        })
     }
 
     /// D adapted's windows: over the test scene's adaptation frames.
@@ -1039,6 +1063,7 @@ fn write_contract<'a>(
                 module: module.clone(),
                 epochs: r.epochs,
                 losses: r.losses.clone(),
+                validation_losses: r.validation_losses.clone(),
             })
             .collect(),
     };
@@ -1081,7 +1106,8 @@ pub fn test_scores(
     };
     seed_init(&device, config.seed, "b/test_windows");
     let hidden = models.b.iter().any(|(v, _)| v.hidden);
-    let windows = stages::b_windows(&data, &models.d, hidden, Space::Image, &device)?;
+    let all = data::windows(data.scenes, data.seq_len + 1);
+    let windows = stages::b_windows(&data, &all, &models.d, hidden, Space::Image, &device)?;
     let view = stages::BView::of(&config.b, Space::Image);
     models
         .b

@@ -15,7 +15,7 @@ use rdb_models::{
     AGENT_FEATURES, AgentLstm, InfoVae, MdnRnn, OFFSET_SCALE, agent_features, offset_target,
 };
 
-use crate::cache::{Stage, StageReport, run};
+use crate::cache::{EpochLoss, Stage, StageReport, run};
 use crate::data::{self, SceneTables, Window};
 use crate::{Error, Result};
 use rdb_core::config::{BConfig, BInputs, OptimConfig};
@@ -49,11 +49,13 @@ pub(crate) fn batches(n: usize, batch: usize) -> usize {
 }
 
 /// What every stage's loop needs besides its data: the stage, whether it is
-/// forced, the autodiff device and the run's seed.
+/// forced, the autodiff device (and the plain one, for scores without a
+/// backward pass) and the run's seed.
 pub(crate) struct Run<'a> {
     pub(crate) stage: &'a Stage<'a>,
     pub(crate) force: bool,
     pub(crate) device: &'a Device,
+    pub(crate) plain: &'a Device,
     pub(crate) seed: u64,
 }
 
@@ -105,7 +107,7 @@ fn epoch<M: Module>(
     e: usize,
     n: usize,
     loss: impl Fn(&M, &[usize]) -> Result<Tensor<1>>,
-) -> Result<(M, f64)> {
+) -> Result<(M, EpochLoss)> {
     let s = epoch_seed(ctx.seed, ctx.stage.name, e);
     let mut generator = Some(GENERATOR.lock().unwrap_or_else(|e| e.into_inner()));
     ctx.device.seed(s);
@@ -120,7 +122,7 @@ fn epoch<M: Module>(
         let grads = GradientsParams::from_grads(l.backward(), &m);
         m = o.step(optim.lr, m, grads);
     }
-    Ok((m, sum / batches(n, optim.batch) as f64))
+    Ok((m, (sum / batches(n, optim.batch) as f64).into()))
 }
 
 /// Trains (or adapts) R on `images`, starting from `model`.
@@ -259,11 +261,13 @@ impl BWindow {
     }
 }
 
-/// Precomputes B's windows: `l_t` from frozen R latents and, when `hidden`,
-/// `h_t` from D (run from a zero state at each window's start, as the
-/// authors do); the tracks in `space` (D always reads normalised pixels).
+/// Precomputes B's `windows` (of `d.seq_len + 1` frames): `l_t` from frozen
+/// R latents and, when `hidden`, `h_t` from D (run from a zero state at each
+/// window's start, as the authors do); the tracks in `space` (D always
+/// reads normalised pixels).
 pub(crate) fn b_windows(
     d: &DData,
+    windows: &[Window],
     frozen: &MdnRnn,
     hidden: bool,
     space: Space,
@@ -274,7 +278,6 @@ pub(crate) fn b_windows(
         .iter()
         .map(|s| data::positions(s, space))
         .collect::<Result<_>>()?;
-    let windows = data::windows(d.scenes, d.seq_len + 1);
     let t = d.seq_len;
     let mut out = Vec::with_capacity(windows.len());
     for chunk in windows.chunks(64) {
@@ -334,18 +337,33 @@ impl BView {
     }
 }
 
-/// Trains B with D frozen, on every agent of each window.
+/// B's windows: those it trains on and those it validates on (none
+/// unless `b.validation` is set).
+pub(crate) struct BSets {
+    pub(crate) train: Vec<BWindow>,
+    pub(crate) validation: Vec<BWindow>,
+}
+
+/// Trains B with D frozen, on every agent of each training window; after
+/// each epoch it scores the validation windows, if any.
 pub(crate) fn fit_b(
     ctx: &Run,
     config: &BConfig,
     optimizer: AdamConfig,
     model: AgentLstm,
-    windows: &[BWindow],
+    sets: &BSets,
     inputs: BInputs,
     view: BView,
 ) -> Result<(AgentLstm, StageReport)> {
     let (t, rollout, weight) = (config.seq_len, config.rollout, config.rollout_weight);
-    let usable: Vec<&BWindow> = windows.iter().filter(|w| w.has_agents()).collect();
+    let usable: Vec<&BWindow> = sets.train.iter().filter(|w| w.has_agents()).collect();
+    let validation: Vec<&BWindow> = sets.validation.iter().filter(|w| w.has_agents()).collect();
+    if config.validation > 0.0 && validation.is_empty() {
+        return Err(Error::Data(format!(
+            "stage {}: b.validation = {} leaves no agent in the validation windows",
+            ctx.stage.name, config.validation
+        )));
+    }
     run(ctx.stage, ctx.force, model, optimizer.init(), |m, o, e| {
         if usable.is_empty() {
             return Err(Error::Data("no agents in the training windows".to_string()));
@@ -353,7 +371,7 @@ pub(crate) fn fit_b(
         let epoch_turns = config
             .rotate
             .then(|| turns(ctx.seed, ctx.stage.name, e, usable.len()));
-        epoch(ctx, &config.optim, m, o, e, usable.len(), |m, chunk| {
+        let (m, loss) = epoch(ctx, &config.optim, m, o, e, usable.len(), |m, chunk| {
             let batch: Vec<&BWindow> = chunk.iter().map(|&k| usable[k]).collect();
             let angles = epoch_turns
                 .as_ref()
@@ -361,8 +379,45 @@ pub(crate) fn fit_b(
             let (features, scene, next, mask) =
                 b_batch(&batch, angles.as_deref(), inputs, view, t, ctx.device);
             Ok(m.rollout_loss(features, scene, next, mask, rollout, weight))
-        })
+        })?;
+        let validation = (!validation.is_empty())
+            .then(|| b_validation_loss(&m.valid(), &validation, config, inputs, view, ctx.plain))
+            .transpose()?;
+        Ok((m, EpochLoss { validation, ..loss }))
     })
+}
+
+/// B's training loss (the rollout loss, without dropout) over every scored
+/// (agent, step) of `windows`, without a weight update.
+fn b_validation_loss(
+    model: &AgentLstm,
+    windows: &[&BWindow],
+    config: &BConfig,
+    inputs: BInputs,
+    view: BView,
+    device: &Device,
+) -> Result<f64> {
+    let (mut sum, mut count) = (0.0, 0.0);
+    for chunk in windows.chunks(64) {
+        let (features, scene, next, mask) =
+            b_batch(chunk, None, inputs, view, config.seq_len, device);
+        let scored = f64::from(mask.clone().sum().into_scalar::<f32>());
+        let loss = model.rollout_loss(
+            features,
+            scene,
+            next,
+            mask,
+            config.rollout,
+            config.rollout_weight,
+        );
+        sum += f64::from(loss.into_scalar::<f32>()) * scored;
+        count += scored;
+    }
+    let loss = sum / count.max(1.0);
+    if !loss.is_finite() {
+        return Err(Error::Data(format!("validation loss {loss}: not finite")));
+    }
+    Ok(loss)
 }
 
 /// One angle per training window for `b.rotate`, uniform over the circle,

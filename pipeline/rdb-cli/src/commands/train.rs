@@ -163,7 +163,11 @@ fn print_stages(stages: &[rdb_train::StageReport], test: &[(&str, rdb_train::BSc
                     }
                     Outcome::Trained => "trained".to_string(),
                 },
-                s.epochs.to_string(),
+                if s.kept_epoch == s.epochs {
+                    s.epochs.to_string()
+                } else {
+                    format!("{} (kept {})", s.epochs, s.kept_epoch)
+                },
                 format!("{:.4}", s.final_loss),
                 cell(|t| format!("{:.4}", t.nll)),
                 cell(|t| format!("{:.5}", t.step_error)),
