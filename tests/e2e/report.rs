@@ -498,9 +498,25 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
         "temperature",
         "Best-of-K rule: every `@best4` number is the per-agent minimum",
         "fitted on the fold's training split",
+        "What R keeps of the test scene",
     ] {
         assert!(md.contains(section), "report.md lacks {section}");
     }
+    // R's reconstruction error, the foreground apart, is the fold's own.
+    let results = read_json(&run.join("folds/zara01.json"));
+    let r = &results["reconstruction"];
+    let (fg, bg) = (
+        r["foreground"].as_f64().unwrap(),
+        r["background"].as_f64().unwrap(),
+    );
+    assert!(
+        fg.is_finite() && bg.is_finite() && fg > 0.0 && bg > 0.0,
+        "{r}"
+    );
+    assert!(
+        (0.0..1.0).contains(&r["foreground_share"].as_f64().unwrap()),
+        "{r}"
+    );
     let html = std::fs::read_to_string(run.join("report.html")).unwrap();
     assert!(
         html.contains("data:image/png;base64,"),

@@ -83,6 +83,12 @@ pub struct RConfig {
     pub latent: usize,
     /// Weight of MMD against reconstruction.
     pub mmd_weight: f64,
+    /// How much more the moving foreground counts in R's reconstruction
+    /// error (and its adaptation's): pixels away from their scene's
+    /// background (its frames' per-pixel median) weigh `1 +` this. 0 weighs
+    /// every pixel alike, as the paper does.
+    #[serde(default)]
+    pub foreground_weight: f64,
     /// Optimisation.
     #[serde(flatten)]
     pub optim: OptimConfig,
@@ -187,6 +193,7 @@ impl Default for TrainConfig {
             r: RConfig {
                 latent: 96,
                 mmd_weight: 1.0,
+                foreground_weight: 0.0,
                 optim: OptimConfig {
                     epochs: 4,
                     batch: 32,
@@ -498,6 +505,12 @@ impl TrainConfig {
             return Err(Error::Config(format!(
                 "b.rollout = {}: must be fewer than b.seq_len = {} steps, so B observes at least one",
                 config.b.rollout, config.b.seq_len
+            )));
+        }
+        if !(config.r.foreground_weight >= 0.0 && config.r.foreground_weight.is_finite()) {
+            return Err(Error::Config(format!(
+                "r.foreground_weight = {}: must be a finite weight, 0 or more",
+                config.r.foreground_weight
             )));
         }
         if !(0.0..0.5).contains(&config.b.validation) {

@@ -17,6 +17,7 @@ mod b;
 mod backend;
 mod d;
 pub mod feed;
+mod foreground;
 pub mod loss;
 mod lstm;
 mod r;
@@ -29,6 +30,10 @@ pub use b::{
 pub use backend::{BACKEND, cpu_device};
 pub use d::{MdnOutput, MdnRnn, MdnRnnConfig};
 pub use feed::{agents_vector, encode_all, frames_tensor, host_floats, weights_sha256};
+pub use foreground::{
+    FOREGROUND_THRESHOLD, ReconstructionError, background, foreground, pixel_weights,
+    reconstruction_error,
+};
 pub use r::{InfoVae, InfoVaeConfig, InfoVaeOutput};
 pub use trained::{FoldContract, TrainedFold};
 

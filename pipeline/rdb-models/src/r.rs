@@ -134,11 +134,26 @@ impl InfoVae {
         out: &InfoVaeOutput,
         prior: Tensor<2>,
     ) -> (Tensor<1>, Tensor<1>, Tensor<1>) {
+        self.weighted_loss(frames, out, prior, None)
+    }
+
+    /// [`loss`](Self::loss) with each pixel channel's squared error
+    /// multiplied by `weights` `[batch, 3, 64, 64]` where given (see
+    /// [`pixel_weights`](crate::pixel_weights)).
+    pub fn weighted_loss(
+        &self,
+        frames: Tensor<4>,
+        out: &InfoVaeOutput,
+        prior: Tensor<2>,
+        weights: Option<Tensor<4>>,
+    ) -> (Tensor<1>, Tensor<1>, Tensor<1>) {
         let [batch, ..] = frames.dims();
-        let recon = (out.reconstruction.clone() - frames)
-            .powi_scalar(2)
-            .sum()
-            .div_scalar(batch as f64);
+        let squared = (out.reconstruction.clone() - frames).powi_scalar(2);
+        let squared = match weights {
+            Some(w) => squared * w,
+            None => squared,
+        };
+        let recon = squared.sum().div_scalar(batch as f64);
         let mmd = loss::mmd(out.z.clone(), prior);
         let total = recon.clone() + mmd.clone().mul_scalar(self.mmd_weight);
         (total, recon, mmd)

@@ -190,6 +190,7 @@ fn fold_sections(
     table_ii(doc, &c);
     benchmark(doc, &c);
     calibration(doc, &c);
+    reconstruction(doc, &c);
     robot(doc, &c);
     temperature_section(doc, &c);
     figures(doc, &c);
@@ -492,6 +493,48 @@ fn calibration(doc: &mut Vec<Block>, c: &FoldDoc) {
             "NLL",
             "inside 1 sigma",
             "inside 2 sigma",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows,
+    ));
+}
+
+/// What R keeps of each test scene: the moving foreground's
+/// reconstruction error against the background's.
+fn reconstruction(doc: &mut Vec<Block>, c: &FoldDoc) {
+    let rows: Vec<Vec<String>> = c
+        .folds
+        .iter()
+        .filter_map(|f| {
+            let r = f.reconstruction?;
+            Some(vec![
+                f.fold.clone(),
+                format!("{:.4}", r.foreground),
+                format!("{:.4}", r.background),
+                format!("{:.1}", r.foreground / r.background.max(1e-12)),
+                format!("{:.2} %", r.foreground_share * 100.0),
+            ])
+        })
+        .collect();
+    if rows.is_empty() {
+        return;
+    }
+    doc.push(Block::Heading(
+        2,
+        "What R keeps of the test scene".to_string(),
+    ));
+    doc.push(Block::Para(format!(
+        "The adapted R's squared error per pixel channel (values in [0, 1]) decoding each frame of the test log from its posterior mean: on the foreground (pixels more than {} of 255 from the scene's per-pixel median frame in some channel: the agents) and on the rest. A ratio far above 1 means R draws the background and drops the agents; `r.foreground_weight` weighs the foreground more in training.",
+        rdb_models::FOREGROUND_THRESHOLD
+    )));
+    doc.push(Block::Table(
+        [
+            "fold",
+            "foreground",
+            "background",
+            "ratio",
+            "foreground pixels",
         ]
         .map(String::from)
         .to_vec(),

@@ -556,6 +556,12 @@ pub fn report_fold(
                     config,
                 )?;
                 lap("fold figures", &mut phases);
+                results.reconstruction = Some(rdb_models::reconstruction_error(
+                    &models.r,
+                    &scene.images,
+                    &device,
+                )?);
+                lap("R's reconstructions", &mut phases);
                 // The sweep's point at the report's own temperature is this
                 // prediction: windows are seeded alone, so a subset of them
                 // predicts the same.

@@ -48,6 +48,10 @@ pub struct FoldResults {
     /// `cv_sampled`'s noise per protocol, fitted on the fold's training split.
     #[serde(default)]
     pub cv_noise: BTreeMap<Protocol, CvNoise>,
+    /// How well the adapted R reconstructs the test scene's frames, what
+    /// moves apart from the background (paper-protocol log).
+    #[serde(default)]
+    pub reconstruction: Option<rdb_models::ReconstructionError>,
 }
 
 impl FoldResults {
@@ -66,6 +70,7 @@ impl FoldResults {
             seconds: 0.0,
             config_toml: config.to_toml(),
             cv_noise: BTreeMap::new(),
+            reconstruction: None,
         }
     }
 

@@ -600,7 +600,8 @@ impl<'a> FoldRun<'a> {
         let train = self.train_scenes();
         let frames: usize = train.iter().map(|s| s.images.len()).sum();
         let hashes: Vec<&str> = train.iter().map(|s| s.frames_sha256.as_str()).collect();
-        let settings = serde_json::json!({ "r": config.r });
+        let mut settings = serde_json::json!({ "r": config.r });
+        unset_zero(&mut settings, "r", "foreground_weight");
         let key = Stage::R.key(config.seed, settings, &[], &hashes);
         let batches = stages::batches(frames, config.r.optim.batch);
         self.stage(Stage::R.name(), &key, config.r.optim.epochs, batches)
@@ -609,20 +610,33 @@ impl<'a> FoldRun<'a> {
     /// R on the training scenes' frames.
     fn r(&self, reports: &mut Vec<Reported>) -> Result<Keyed<InfoVae>> {
         let config = self.config;
-        let images: Vec<&[u8]> = self
-            .train_scenes()
-            .iter()
-            .flat_map(|s| s.images.iter().map(Vec::as_slice))
-            .collect();
         let st = self.r_stage();
+        let scenes: Vec<&[Vec<u8>]> = if self.will_reuse(&st, Stage::R) {
+            Vec::new()
+        } else {
+            self.train_scenes().iter().map(|s| &s.images[..]).collect()
+        };
+        let backgrounds = self.backgrounds(&scenes);
+        let frames = r_frames(&scenes, &backgrounds, config.r.foreground_weight);
         seed_init(&self.device, config.seed, Stage::R.name());
         let init = r_config(config).init(&self.device);
-        let (r, report) = stages::fit_r(&self.run(&st, Stage::R), &config.r.optim, init, &images)?;
+        let (r, report) = stages::fit_r(&self.run(&st, Stage::R), &config.r.optim, init, &frames)?;
         reports.push((Role::R, json(&r_config(config)), report));
         Ok(Keyed {
             module: r,
             key: st.key,
         })
+    }
+
+    /// Each scene's background, where R weighs the foreground more.
+    fn backgrounds(&self, scenes: &[&[Vec<u8>]]) -> Vec<Vec<u8>> {
+        if self.config.r.foreground_weight == 0.0 {
+            return Vec::new();
+        }
+        scenes
+            .iter()
+            .map(|images| rdb_models::background(images))
+            .collect()
     }
 
     /// R adapted's stage: the test scene's first frames, after R.
@@ -641,13 +655,16 @@ impl<'a> FoldRun<'a> {
     /// R adapted to the test scene: images only, never positions.
     fn r_adapt(&self, r: &Keyed<InfoVae>, reports: &mut Vec<Reported>) -> Result<Keyed<InfoVae>> {
         let config = self.config;
-        let images: Vec<&[u8]> = self.test().images[..self.adapt_n()]
-            .iter()
-            .map(Vec::as_slice)
-            .collect();
         let st = self.r_adapt_stage(&r.key);
+        let scenes: Vec<&[Vec<u8>]> = if self.will_reuse(&st, Stage::RAdapt) {
+            Vec::new()
+        } else {
+            vec![&self.test().images[..self.adapt_n()]]
+        };
+        let backgrounds = self.backgrounds(&scenes);
+        let frames = r_frames(&scenes, &backgrounds, config.r.foreground_weight);
         let run = self.run(&st, Stage::RAdapt);
-        let (adapted, report) = stages::fit_r(&run, &config.adapt, r.module.clone(), &images)?;
+        let (adapted, report) = stages::fit_r(&run, &config.adapt, r.module.clone(), &frames)?;
         reports.push((Role::RAdapted, json(&r_config(config)), report));
         Ok(Keyed {
             module: adapted.valid(),
@@ -719,13 +736,7 @@ impl<'a> FoldRun<'a> {
         for &space in spaces {
             for (i, &inputs) in variants.iter().enumerate() {
                 let mut settings = serde_json::json!({ "b": config.b.for_inputs(inputs) });
-                // Unset, `b.validation` stays out of the key, so that the
-                // checkpoints trained before it existed are still found.
-                if config.b.validation == 0.0
-                    && let Some(b) = settings["b"].as_object_mut()
-                {
-                    b.remove("validation");
-                }
+                unset_zero(&mut settings, "b", "validation");
                 let tables = match space {
                     Space::Image => &image,
                     Space::Ground => {
@@ -1018,6 +1029,39 @@ impl<'a> FoldRun<'a> {
     }
 }
 
+/// R's frames: every image of `scenes`, each with its scene's background
+/// of `backgrounds` (one per scene, or none when `weight` is 0).
+fn r_frames<'s>(
+    scenes: &[&'s [Vec<u8>]],
+    backgrounds: &'s [Vec<u8>],
+    weight: f64,
+) -> stages::RFrames<'s> {
+    let images = scenes
+        .iter()
+        .flat_map(|s| s.iter().map(Vec::as_slice))
+        .collect();
+    let backgrounds = backgrounds
+        .iter()
+        .zip(scenes)
+        .flat_map(|(bg, s)| std::iter::repeat_n(bg.as_slice(), s.len()))
+        .collect();
+    stages::RFrames {
+        images,
+        backgrounds,
+        foreground_weight: weight,
+    }
+}
+
+/// `settings[section][key]` left out where it is 0: a setting added at 0
+/// (off) keeps the keys, and so the checkpoints, of the runs before it.
+fn unset_zero(settings: &mut serde_json::Value, section: &str, key: &str) {
+    if let Some(s) = settings[section].as_object_mut()
+        && s.get(key).and_then(serde_json::Value::as_f64) == Some(0.0)
+    {
+        s.remove(key);
+    }
+}
+
 /// A module's Burn `Config` as the JSON the contract keeps.
 fn json<C: serde::Serialize>(config: &C) -> serde_json::Value {
     serde_json::to_value(config).unwrap_or(serde_json::Value::Null)
@@ -1163,6 +1207,32 @@ fn benchmark_split(fold: &str, paths: &TrainPaths) -> Result<Vec<String>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_setting_added_at_zero_stays_out_of_the_key_and_counts_once_set() {
+        let mut config = TrainConfig::default();
+        let key = |config: &TrainConfig| {
+            let mut settings = serde_json::json!({ "r": config.r });
+            unset_zero(&mut settings, "r", "foreground_weight");
+            settings
+        };
+        let off = key(&config);
+        assert!(off["r"].get("foreground_weight").is_none(), "{off}");
+        assert_eq!(off["r"]["latent"], 96);
+        config.r.foreground_weight = 10.0;
+        assert_eq!(key(&config)["r"]["foreground_weight"], 10.0);
+    }
+
+    #[test]
+    fn r_frames_pair_each_image_with_its_scenes_background() {
+        let (a, b) = (vec![vec![1u8]; 2], vec![vec![2u8]; 3]);
+        let backgrounds = vec![vec![10u8], vec![20u8]];
+        let frames = r_frames(&[&a[..], &b[..]], &backgrounds, 5.0);
+        assert_eq!(frames.images.len(), 5);
+        let bgs: Vec<u8> = frames.backgrounds.iter().map(|b| b[0]).collect();
+        assert_eq!(bgs, [10, 10, 20, 20, 20]);
+        assert!(r_frames(&[&a[..]], &[], 0.0).backgrounds.is_empty());
+    }
 
     #[test]
     fn each_folds_benchmark_split_is_the_standard_one_without_its_test_scene() {

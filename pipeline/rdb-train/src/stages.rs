@@ -125,15 +125,25 @@ fn epoch<M: Module>(
     Ok((m, (sum / batches(n, optim.batch) as f64).into()))
 }
 
-/// Trains (or adapts) R on `images`, starting from `model`.
+/// R's training frames, each with its scene's background when the
+/// foreground weighs more in the reconstruction error (`r.foreground_weight`).
+pub(crate) struct RFrames<'a> {
+    pub(crate) images: Vec<&'a [u8]>,
+    /// One per image, empty when `foreground_weight` is 0.
+    pub(crate) backgrounds: Vec<&'a [u8]>,
+    pub(crate) foreground_weight: f64,
+}
+
+/// Trains (or adapts) R on `frames`, starting from `model`.
 pub(crate) fn fit_r(
     ctx: &Run,
     optim: &OptimConfig,
     model: InfoVae,
-    images: &[&[u8]],
+    frames: &RFrames,
 ) -> Result<(InfoVae, StageReport)> {
     let latent = model.latent();
     let device = ctx.device;
+    let images = &frames.images;
     run(
         ctx.stage,
         ctx.force,
@@ -142,6 +152,10 @@ pub(crate) fn fit_r(
         |m, o, e| {
             epoch(ctx, optim, m, o, e, images.len(), |m, chunk| {
                 let batch: Vec<&[u8]> = chunk.iter().map(|&i| images[i]).collect();
+                let weights = (frames.foreground_weight > 0.0).then(|| {
+                    let bgs: Vec<&[u8]> = chunk.iter().map(|&i| frames.backgrounds[i]).collect();
+                    rdb_models::pixel_weights(&batch, &bgs, frames.foreground_weight, device)
+                });
                 let x = frames_tensor(&batch, device);
                 let normal = || {
                     Tensor::<2>::random(
@@ -153,7 +167,7 @@ pub(crate) fn fit_r(
                 // The prior samples are drawn apart from the reparameterisation noise.
                 let (noise, prior) = (normal(), normal());
                 let out = m.forward(x.clone(), noise);
-                Ok(m.loss(x, &out, prior).0)
+                Ok(m.weighted_loss(x, &out, prior, weights).0)
             })
         },
     )
