@@ -393,16 +393,33 @@ pub enum Task {
 }
 
 impl Task {
+    /// Every task.
+    pub const ALL: [Self; 4] = [
+        Self::Crowd,
+        Self::Robot,
+        Self::RobotUntied,
+        Self::RobotDrawn,
+    ];
+
     /// The task named `name` (`crowd`, `robot`, `robot-untied`, `robot-drawn`).
     pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "crowd" => Ok(Self::Crowd),
-            "robot" => Ok(Self::Robot),
-            "robot-untied" => Ok(Self::RobotUntied),
-            "robot-drawn" => Ok(Self::RobotDrawn),
-            other => Err(Error::Config(format!(
-                "task {other:?}: expected crowd, robot, robot-untied or robot-drawn"
-            ))),
+        Self::ALL
+            .into_iter()
+            .find(|t| t.name() == name)
+            .ok_or_else(|| {
+                Error::Config(format!(
+                    "task {name:?}: expected crowd, robot, robot-untied or robot-drawn"
+                ))
+            })
+    }
+
+    /// The task's name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Crowd => "crowd",
+            Self::Robot => "robot",
+            Self::RobotUntied => "robot-untied",
+            Self::RobotDrawn => "robot-drawn",
         }
     }
 
@@ -416,6 +433,20 @@ impl Task {
             Self::RobotUntied => &[ROBOT, include_str!("../tasks/robot_untied.toml")],
             Self::RobotDrawn => &[ROBOT, include_str!("../tasks/robot_drawn.toml")],
         }
+    }
+}
+
+impl std::str::FromStr for Task {
+    type Err = Error;
+
+    fn from_str(name: &str) -> Result<Self> {
+        Self::parse(name)
+    }
+}
+
+impl std::fmt::Display for Task {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 

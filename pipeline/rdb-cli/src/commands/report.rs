@@ -35,7 +35,7 @@ pub(crate) struct ReportCommand {
 pub(crate) struct ReportInputs {
     /// The task whose defaults apply: `crowd` (the ETH/UCY folds), `robot` (fold robot_acw), `robot-untied` or `robot-drawn` (docs/robot.md).
     #[arg(long, default_value = "crowd")]
-    task: String,
+    task: Task,
     /// A TOML file overriding the task's default config (the one the folds were trained with).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -84,7 +84,7 @@ impl DataArgs {
 impl ReportInputs {
     /// The same inputs as arguments, for a unit of a plan.
     fn args(&self) -> Vec<String> {
-        let mut args = vec!["--task".to_string(), self.task.clone()];
+        let mut args = vec!["--task".to_string(), self.task.to_string()];
         if let Some(c) = &self.config {
             args.extend(["--config".into(), c.display().to_string()]);
         }
@@ -108,7 +108,7 @@ impl ReportInputs {
 
     /// The resolved config.
     pub(crate) fn config(&self) -> anyhow::Result<TrainConfig> {
-        TrainConfig::load(Task::parse(&self.task)?, self.config.as_deref(), &self.sets)
+        TrainConfig::load(self.task, self.config.as_deref(), &self.sets)
             .context("resolving the config")
     }
 }

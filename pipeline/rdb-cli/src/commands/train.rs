@@ -14,7 +14,7 @@ pub(crate) struct TrainCommand {
     fold: String,
     /// The task whose defaults apply: `crowd` (the ETH/UCY folds), `robot` (fold robot_acw), `robot-untied` or `robot-drawn` (docs/robot.md).
     #[arg(long, default_value = "crowd")]
-    task: String,
+    task: Task,
     /// A TOML file overriding the task's default config.
     #[arg(long)]
     config: Option<PathBuf>,
@@ -57,9 +57,8 @@ pub(crate) struct TrainCommand {
 
 impl TrainCommand {
     pub(crate) fn run(self) -> anyhow::Result<()> {
-        let config =
-            TrainConfig::load(Task::parse(&self.task)?, self.config.as_deref(), &self.sets)
-                .context("resolving the training config")?;
+        let config = TrainConfig::load(self.task, self.config.as_deref(), &self.sets)
+            .context("resolving the training config")?;
         if self.print_config {
             print!("{}", config.to_toml());
             return Ok(());
@@ -122,7 +121,7 @@ impl TrainCommand {
     /// writes its contract.
     fn unit_args(&self, fold: &str, stage: Option<&str>) -> Vec<String> {
         let mut args = vec!["train".to_string(), "--fold".into(), fold.into()];
-        args.extend(["--task".into(), self.task.clone()]);
+        args.extend(["--task".into(), self.task.to_string()]);
         if let Some(c) = &self.config {
             args.extend(["--config".into(), c.display().to_string()]);
         }

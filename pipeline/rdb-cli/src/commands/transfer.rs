@@ -26,7 +26,7 @@ pub(crate) struct TransferCommand {
     crowd_config: Option<PathBuf>,
     /// The robot task: `robot` (the paper's layouts), `robot-untied` or `robot-drawn`.
     #[arg(long, default_value = "robot")]
-    robot_task: String,
+    robot_task: Task,
     /// A TOML file overriding the robot task's default config.
     #[arg(long)]
     robot_config: Option<PathBuf>,
@@ -45,8 +45,8 @@ pub(crate) struct TransferCommand {
 
 impl TransferCommand {
     pub(crate) fn run(self) -> anyhow::Result<()> {
-        let task = |name: &str, fold: String, file: &Option<PathBuf>| -> anyhow::Result<_> {
-            let config = TrainConfig::load(Task::parse(name)?, file.as_deref(), &self.sets)
+        let task = |name: Task, fold: String, file: &Option<PathBuf>| -> anyhow::Result<_> {
+            let config = TrainConfig::load(name, file.as_deref(), &self.sets)
                 .with_context(|| format!("resolving the {name} config"))?;
             Ok(TransferTask {
                 name: name.to_string(),
@@ -54,8 +54,8 @@ impl TransferCommand {
                 config,
             })
         };
-        let crowd = task("crowd", self.crowd_fold.clone(), &self.crowd_config)?;
-        let robot_config = task(&self.robot_task, String::new(), &self.robot_config)?;
+        let crowd = task(Task::Crowd, self.crowd_fold.clone(), &self.crowd_config)?;
+        let robot_config = task(self.robot_task, String::new(), &self.robot_config)?;
         // The robot fold is the task's test configuration, its last scene.
         let robot = TransferTask {
             fold: robot_config
