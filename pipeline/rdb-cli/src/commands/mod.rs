@@ -11,6 +11,7 @@ mod train;
 mod transfer;
 
 use clap::{Parser, Subcommand};
+use std::io::Write;
 
 /// RDB trajectory prediction pipeline over MCAP logs.
 #[derive(Debug, Parser)]
@@ -44,11 +45,17 @@ enum Command {
     Bench(bench::BenchCommand),
 }
 
-/// Prints a command's `--plan` (`schemas/rdb.Plan.json`).
+/// Prints a command's `--plan` (`schemas/rdb.Plan.json`). A reader that
+/// stops early (`rdb train --plan | head`) is not an error: the plan is
+/// for other programs to read as far as they like.
 fn print_plan(units: Vec<rdb_core::plan::Unit>) -> anyhow::Result<()> {
     let plan = rdb_core::plan::Plan { units };
-    println!("{}", serde_json::to_string_pretty(&plan)?);
-    Ok(())
+    let text = serde_json::to_string_pretty(&plan)?;
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
 }
 
 impl Cli {
