@@ -13,8 +13,8 @@ use crate::progress::{StageBars, print_table};
 #[derive(Debug, clap::Args)]
 pub(crate) struct TransferCommand {
     /// Target task: `robot` (crowd to robot), `crowd` (robot to crowd) or `both`.
-    #[arg(long, default_value = "both")]
-    to: String,
+    #[arg(long, value_enum, default_value_t = Target::Both)]
+    to: Target,
     /// The crowd fold: its B is the crowd source, its test scene the crowd target.
     #[arg(long, default_value = "zara01")]
     crowd_fold: String,
@@ -43,6 +43,17 @@ pub(crate) struct TransferCommand {
     data: DataArgs,
 }
 
+/// Which way a transfer run goes: the task its source Bs are scored on.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Target {
+    /// Crowd Bs predict the robot's test configuration.
+    Robot,
+    /// Robot Bs predict the crowd fold's test scene.
+    Crowd,
+    /// Both directions.
+    Both,
+}
+
 impl TransferCommand {
     pub(crate) fn run(self) -> anyhow::Result<()> {
         let task = |name: Task, fold: String, file: &Option<PathBuf>| -> anyhow::Result<_> {
@@ -66,11 +77,10 @@ impl TransferCommand {
                 .context("the robot config lists no scenes")?,
             ..robot_config
         };
-        let directions: Vec<(&TransferTask, &TransferTask)> = match self.to.as_str() {
-            "robot" => vec![(&crowd, &robot)],
-            "crowd" => vec![(&robot, &crowd)],
-            "both" => vec![(&crowd, &robot), (&robot, &crowd)],
-            other => anyhow::bail!("--to {other:?}: expected robot, crowd or both"),
+        let directions: Vec<(&TransferTask, &TransferTask)> = match self.to {
+            Target::Robot => vec![(&crowd, &robot)],
+            Target::Crowd => vec![(&robot, &crowd)],
+            Target::Both => vec![(&crowd, &robot), (&robot, &crowd)],
         };
         let rows: Vec<String> = if self.rows.is_empty() {
             TRANSFER_ROWS.iter().map(|r| r.to_string()).collect()
