@@ -77,6 +77,15 @@ impl Reporter for StageBars {
         }
     }
 
+    fn stage_waiting(&self, stage: &str, lock: &std::path::Path) {
+        self.bars.suspend(|| {
+            eprintln!(
+                "stage {stage}: another run is training it ({} is locked); waiting to reuse it",
+                lock.display()
+            )
+        });
+    }
+
     fn batch_done(&self, stage: &str, epoch: usize, loss: f64) {
         if let Ok(s) = self.stages.lock()
             && let Some(b) = s.get(stage)

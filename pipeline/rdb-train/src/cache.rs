@@ -231,6 +231,38 @@ fn save_epoch<M: Module>(
     std::fs::rename(&partial, &final_dir).map_err(io("rename into", &final_dir))
 }
 
+/// Takes the stage's lock, `.<folder>.lock` beside its folder, waiting
+/// while another run (another config of the fold, another worker on the
+/// same checkpoint root) trains the same stage; that run's checkpoint is
+/// then reused, not trained twice, and neither run removes the other's
+/// partial files. The operating system frees the lock when the file is
+/// closed, so a killed run never leaves it taken.
+fn lock(stage: &Stage) -> Result<std::fs::File> {
+    let (Some(parent), Some(name)) = (stage.dir.parent(), stage.dir.file_name()) else {
+        return Err(Error::Data(format!(
+            "stage folder {} has no parent",
+            stage.dir.display()
+        )));
+    };
+    std::fs::create_dir_all(parent).map_err(io("create folder", parent))?;
+    let path = parent.join(format!(".{}.lock", name.to_string_lossy()));
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(io("open", &path))?;
+    match file.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            stage.reporter.stage_waiting(stage.name, &path);
+            file.lock().map_err(io("lock", &path))?;
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(io("lock", &path)(e)),
+    }
+    Ok(file)
+}
+
 /// Runs a stage: reuses a complete checkpoint, resumes an interrupted one,
 /// or trains from `model` and `optim`; `epoch(model, optim, e)` trains one
 /// epoch and returns its losses. The weights handed on are the kept
@@ -243,6 +275,8 @@ pub(crate) fn run<M: Module>(
     mut epoch: impl FnMut(M, &mut ModuleOptimizer, usize) -> Result<(M, EpochLoss)>,
 ) -> Result<(M, StageReport)> {
     let start = Instant::now();
+    // Held until this returns: the stage's files are this run's alone.
+    let _lock = lock(stage)?;
     if force && stage.dir.exists() {
         std::fs::remove_dir_all(&stage.dir).map_err(io("remove", &stage.dir))?;
     }
@@ -376,6 +410,49 @@ mod tests {
             upstream: vec!["u"],
             tables: vec!["t"],
         }
+    }
+
+    #[test]
+    fn a_second_run_of_a_stage_waits_until_the_first_lets_go() {
+        use std::sync::Mutex;
+        use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
+        struct Waits(AtomicUsize);
+        impl crate::Reporter for Waits {
+            fn stage_waiting(&self, _stage: &str, _lock: &Path) {
+                self.0.fetch_add(1, SeqCst);
+            }
+        }
+        let root = tempfile::tempdir().unwrap();
+        let waits = Waits(AtomicUsize::new(0));
+        let key = "0".repeat(64);
+        let stage = Stage {
+            name: "b",
+            dir: Stage::dir_for(root.path(), "fold", "b", &key),
+            key,
+            upstream: Vec::new(),
+            epochs: 1,
+            batches: 1,
+            config_toml: String::new(),
+            reporter: &waits,
+        };
+        let first = lock(&stage).unwrap();
+        let order = Mutex::new(Vec::new());
+        std::thread::scope(|s| {
+            s.spawn(|| {
+                let _second = lock(&stage).unwrap();
+                order.lock().unwrap().push("second locked");
+            });
+            let start = Instant::now();
+            while waits.0.load(SeqCst) == 0 && start.elapsed().as_secs() < 10 {
+                std::thread::yield_now();
+            }
+            order.lock().unwrap().push("first let go");
+            drop(first);
+        });
+        assert_eq!(*order.lock().unwrap(), ["first let go", "second locked"]);
+        // Once free, the lock is taken at once.
+        drop(lock(&stage).unwrap());
+        assert_eq!(waits.0.load(SeqCst), 1);
     }
 
     #[test]

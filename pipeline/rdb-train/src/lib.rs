@@ -11,7 +11,7 @@ mod data;
 mod stages;
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use burn::optim::AdamConfig;
 use burn::optim::grad_clipping::GradientClippingConfig;
@@ -83,6 +83,8 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 pub trait Reporter: Sync {
     /// A stage starts at `first_epoch` of `epochs`, with `batches` per epoch.
     fn stage_started(&self, _stage: &str, _epochs: usize, _batches: usize, _first_epoch: usize) {}
+    /// Another run holds the stage's lock (`lock`); this one waits for it.
+    fn stage_waiting(&self, _stage: &str, _lock: &Path) {}
     /// One batch trained.
     fn batch_done(&self, _stage: &str, _epoch: usize, _loss: f64) {}
     /// One epoch trained and checkpointed.
