@@ -525,7 +525,7 @@ fn reconstruction(doc: &mut Vec<Block>, c: &FoldDoc) {
         "What R keeps of the test scene".to_string(),
     ));
     doc.push(Block::Para(format!(
-        "The adapted R's squared error per pixel channel (values in [0, 1]) decoding each frame of the test log from its posterior mean: on the foreground (pixels more than {} of 255 from the scene's per-pixel median frame in some channel: the agents) and on the rest. A ratio far above 1 means R draws the background and drops the agents; `r.foreground_weight` weighs the foreground more in training.",
+        "The adapted R's squared error per pixel channel (values in [0, 1]) decoding each frame of the test log from its posterior mean: on the foreground (pixels whose chroma, r - g or g - b, is more than {} of 255 from that of the scene's per-pixel median frame: the agents) and on the rest. A ratio far above 1 means R draws the background and drops the agents; `r.foreground_weight` weighs the foreground more in training.",
         rdb_models::FOREGROUND_THRESHOLD
     )));
     doc.push(Block::Table(
