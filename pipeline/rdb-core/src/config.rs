@@ -39,7 +39,9 @@ pub struct TrainConfig {
     pub b: BConfig,
     /// Further B variants trained beside `b.inputs` for the ablation
     /// (`s` is the paper's B-LSTM; Table II adds `s,l` and `s,h`).
-    pub ablations: Vec<String>,
+    #[serde(with = "inputs_labels")]
+    #[schemars(with = "Vec<String>")]
+    pub ablations: Vec<BInputs>,
     /// Prediction and scoring.
     pub eval: EvalConfig,
 }
@@ -106,7 +108,7 @@ pub struct DConfig {
     pub agent_embedding: usize,
     /// What D is conditioned on: `agents` (D) or `noise` of the same shape
     /// (`D_unsup`, trainable from images alone).
-    pub condition: String,
+    pub condition: DCondition,
     /// Gradient clipping by value.
     pub clip: f64,
     /// Optimisation.
@@ -119,7 +121,9 @@ pub struct DConfig {
 #[serde(deny_unknown_fields)]
 pub struct BConfig {
     /// What B reads besides the position: `s`, `s,l`, `s,h` or `s,l,h`.
-    pub inputs: String,
+    #[serde(with = "inputs_label")]
+    #[schemars(with = "String")]
+    pub inputs: BInputs,
     /// Embedding size.
     pub embedding: usize,
     /// LSTM units.
@@ -209,7 +213,7 @@ impl Default for TrainConfig {
                 hidden: 768,
                 mixtures: 5,
                 agent_embedding: 100,
-                condition: "agents".to_string(),
+                condition: DCondition::Agents,
                 clip: 1.0,
                 optim: OptimConfig {
                     epochs: 6,
@@ -224,7 +228,7 @@ impl Default for TrainConfig {
             },
             d_test_frames: false,
             b: BConfig {
-                inputs: "s,l,h".to_string(),
+                inputs: BInputs::SLH,
                 embedding: 64,
                 hidden: 128,
                 residual: false,
@@ -245,7 +249,7 @@ impl Default for TrainConfig {
                 seq_len: BConfig::paper_seq_len(),
                 validation: 0.0,
             },
-            ablations: vec!["s".to_string()],
+            ablations: vec![BInputs::S],
             eval: EvalConfig {
                 samples: 20,
                 temperature: 0.21,
@@ -267,13 +271,29 @@ pub struct BInputs {
 }
 
 impl BInputs {
+    /// B(s): the positions alone, the paper's B-LSTM.
+    pub const S: Self = Self {
+        latent: false,
+        hidden: false,
+    };
+    /// B(s, l, h): RDB's B.
+    pub const SLH: Self = Self {
+        latent: true,
+        hidden: true,
+    };
+
     /// Parses `s`, `s,l`, `s,h` or `s,l,h`.
     pub fn parse(inputs: &str) -> Result<Self> {
+        Self::parsed(inputs).map_err(Error::Config)
+    }
+
+    /// [`Self::parse`] with the bare message, for serde to place.
+    fn parsed(inputs: &str) -> std::result::Result<Self, String> {
         let parts: Vec<&str> = inputs.split(',').map(str::trim).collect();
         if parts.first() != Some(&"s") || parts.iter().any(|p| !["s", "l", "h"].contains(p)) {
-            return Err(Error::Config(format!(
+            return Err(format!(
                 "B inputs {inputs:?}: expected s, s,l, s,h or s,l,h"
-            )));
+            ));
         }
         Ok(Self {
             latent: parts.contains(&"l"),
@@ -329,16 +349,61 @@ impl BInputs {
 impl DConfig {
     /// Whether D reads noise in place of the agents (`D_unsup`).
     pub fn noise(&self) -> bool {
-        self.condition == "noise"
+        self.condition == DCondition::Noise
+    }
+}
+
+/// What D is conditioned on beside R's latents (`d.condition`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DCondition {
+    /// Every agent's position: the paper's D.
+    Agents,
+    /// Noise of the same shape (`D_unsup`), so that D trains from images alone.
+    Noise,
+}
+
+impl std::fmt::Display for DCondition {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Agents => "agents",
+            Self::Noise => "noise",
+        })
+    }
+}
+
+/// `b.inputs` as its label (`s,l,h`), the way configs write it.
+mod inputs_label {
+    use super::BInputs;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub(super) fn serialize<S: Serializer>(inputs: &BInputs, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&inputs.label())
+    }
+
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<BInputs, D::Error> {
+        BInputs::parsed(&String::deserialize(d)?).map_err(serde::de::Error::custom)
+    }
+}
+
+/// `ablations` as labels (`["s", "s,l"]`).
+mod inputs_labels {
+    use super::BInputs;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub(super) fn serialize<S: Serializer>(inputs: &[BInputs], s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(inputs.iter().map(|i| i.label()))
+    }
+
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<BInputs>, D::Error> {
+        Vec::<String>::deserialize(d)?
+            .iter()
+            .map(|label| BInputs::parsed(label).map_err(serde::de::Error::custom))
+            .collect()
     }
 }
 
 impl BConfig {
-    /// Parses `inputs`.
-    pub fn parsed_inputs(&self) -> Result<BInputs> {
-        BInputs::parse(&self.inputs)
-    }
-
     /// The paper's training window, 8 steps.
     fn paper_seq_len() -> usize {
         8
@@ -366,7 +431,7 @@ impl BConfig {
     pub fn for_inputs(&self, inputs: BInputs) -> Self {
         let scene = inputs.reads_scene();
         Self {
-            inputs: inputs.label(),
+            inputs,
             scene_dropout: if scene { self.scene_dropout } else { 0.0 },
             scene_norm: scene && self.scene_norm,
             ..self.clone()
@@ -493,20 +558,10 @@ impl TrainConfig {
             node.insert(parts[parts.len() - 1].to_string(), value);
         }
         let config: Self = table.try_into().map_err(|e| Error::Config(e.to_string()))?;
-        config.b.parsed_inputs()?;
-        for a in &config.ablations {
-            BInputs::parse(a)?;
-        }
         if config.eval.samples == 0 || config.eval.sweep_stride == 0 {
             return Err(Error::Config(
                 "eval.samples and eval.sweep_stride must be positive".to_string(),
             ));
-        }
-        if !["agents", "noise"].contains(&config.d.condition.as_str()) {
-            return Err(Error::Config(format!(
-                "d.condition = {:?}: expected agents or noise",
-                config.d.condition
-            )));
         }
         for (used, what) in [
             (config.d_adapt.epochs > 0, "d_adapt"),
@@ -664,7 +719,7 @@ mod tests {
         .unwrap();
         assert_eq!((c.r.optim.epochs, c.seed), (2, 7));
         assert_eq!(
-            c.b.parsed_inputs().unwrap(),
+            c.b.inputs,
             BInputs {
                 latent: false,
                 hidden: true
@@ -710,14 +765,24 @@ mod tests {
             TrainConfig::default().b.for_inputs(plain)
         );
         let full = c.b.for_inputs(BInputs::parse("s,l").unwrap());
-        assert!(full.scene_norm && full.scene_dropout == 0.5 && full.inputs == "s,l");
+        assert!(full.scene_norm && full.scene_dropout == 0.5 && full.inputs.label() == "s,l");
     }
 
     #[test]
     fn default_round_trips_through_toml() {
         let c = TrainConfig::default();
-        let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
+        let text = c.to_toml();
+        let back: TrainConfig = toml::from_str(&text).unwrap();
         assert_eq!(back, c);
+        // Stage keys hash these settings as written: the typed fields keep
+        // the config's spelling, so that typing them retrained nothing.
+        for line in [
+            "ablations = [\"s\"]",
+            "condition = \"agents\"",
+            "inputs = \"s,l,h\"",
+        ] {
+            assert!(text.lines().any(|l| l == line), "{line} not in\n{text}");
+        }
     }
 
     #[test]
@@ -811,7 +876,7 @@ mod tests {
             "the drawn task is the robot task on other scenes"
         );
         assert_eq!((c.r.latent, c.max_agents, c.r.optim.epochs), (32, 1, 1));
-        assert_eq!(c.ablations, vec!["s".to_string()]);
+        assert_eq!(c.ablations, vec![BInputs::S]);
         assert_eq!(c.b.rollout, 0);
         assert_eq!(c.d, TrainConfig::default().d);
         assert!(Task::parse("boat").is_err());

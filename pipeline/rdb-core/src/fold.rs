@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{BInputs, TrainConfig};
+use crate::config::{BInputs, DCondition, TrainConfig};
 use crate::{Error, Result};
 
 /// The version of the contract's layout; a reader refuses any other.
@@ -30,8 +30,8 @@ pub enum Contract<'a> {
     /// as named (`scene-modules-<condition>.json`): what the transfer
     /// experiment takes from its target task.
     SceneModules {
-        /// `d.condition`: `agents` or `noise`.
-        condition: &'a str,
+        /// The D's `d.condition`.
+        condition: DCondition,
     },
 }
 

@@ -30,7 +30,7 @@ pub mod topics;
 pub use agents::{AgentState, AgentStates};
 pub use atomic::{PARTIAL_PREFIX, publish_permissions, remove_partials, write_atomic};
 pub use color::agent_rgb;
-pub use config::{BInputs, Task, TrainConfig};
+pub use config::{BInputs, DCondition, Task, TrainConfig};
 pub use error::{Error, Result};
 pub use fold::{Contract, FoldError, FoldFile};
 pub use frame::{AgentFrame, BFrame, Space};

@@ -11,7 +11,7 @@ use rdb_eval::{AVERAGE, Metrics, Protocol, Score};
 use crate::Result;
 use crate::figures::{model_colour, png, s};
 use crate::results::{FoldResults, SweepPoint, write_text};
-use crate::transfer::{ROWS as TRANSFER_ROWS, TransferResults, row_label};
+use crate::transfer::{TransferResults, TransferRow};
 
 /// The paper's five test scenes, in its tables' order.
 const SCENES: [&str; 5] = ["eth", "hotel", "univ", "zara01", "zara02"];
@@ -711,19 +711,19 @@ fn transfer_section(
         header.push(format!("{}: single ({h})", t.target));
         header.push(format!("{}: paper ADE", t.target));
     }
-    let mut rows = TRANSFER_ROWS
+    let mut rows = TransferRow::ALL
         .iter()
-        .filter(|row| transfers.iter().any(|t| t.metrics.contains_key(**row)))
+        .filter(|row| transfers.iter().any(|t| t.metrics.contains_key(row.name())))
         .map(|row| {
-            let mut cells = vec![format!("`{row}`: {}", row_label(row))];
+            let mut cells = vec![format!("`{row}`: {}", row.label())];
             for t in transfers {
                 let h = t.horizon();
-                cells.push(pair(m.transfer_score(&t.target, row, h)));
+                cells.push(pair(m.transfer_score(&t.target, row.name(), h)));
                 cells.push(pair(m.transfer_score(&t.target, &format!("{row}@mean"), h)));
                 cells.push(
                     PAPER_TRANSFER
                         .iter()
-                        .find(|p| p.0 == t.target && p.1 == *row)
+                        .find(|p| p.0 == t.target && p.1 == row.name())
                         .map_or(String::new(), |p| format!("{:.3}", p.2)),
                 );
             }
@@ -769,9 +769,9 @@ fn transfer_bars(path: &Path, transfers: &[TransferResults], m: &Metrics) -> Res
             .zip(transfers)
         {
             let h = t.horizon();
-            let rows: Vec<&str> = TRANSFER_ROWS
-                .iter()
-                .copied()
+            let rows: Vec<&str> = TransferRow::ALL
+                .map(TransferRow::name)
+                .into_iter()
                 .filter(|r| t.metrics.contains_key(*r))
                 .collect();
             let value = |name: &str| m.transfer_score(&t.target, name, h).map_or(0.0, |s| s.ade);

@@ -33,10 +33,7 @@ use rdb_models::{FoldContract, TrainedFold};
 
 pub use document::write_documents;
 pub use results::{FoldResults, SweepPoint};
-pub use transfer::{
-    ROWS as TRANSFER_ROWS, TransferResults, TransferTask, check_rows as check_transfer_rows,
-    scene_module_configs, transfer,
-};
+pub use transfer::{TransferResults, TransferRow, TransferTask, scene_module_configs, transfer};
 
 use crate::predict::{BCoords, Predictor};
 use crate::scene::EvalScene;

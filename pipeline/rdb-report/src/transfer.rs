@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
-use rdb_core::{BFrame, BInputs, Contract, TrainConfig};
+use rdb_core::{BFrame, BInputs, Contract, DCondition, Task, TrainConfig};
 use rdb_eval::{Accumulator, Forecast, ModelScores, Protocol};
 use rdb_models::{AgentLstm, MdnRnn};
 use rdb_models::{FoldContract, TrainedFold};
@@ -24,38 +24,106 @@ use crate::results::{load_json_dir, write_text};
 use crate::scene::EvalScene;
 use crate::{Error, ReportPaths, Reporter, Result};
 
-/// The rows of Table III, in its order.
-pub const ROWS: [&str; 8] = [
-    "random",
-    "b_targ_s",
-    "rdb_targ",
-    "b_src_s",
-    "rdb_src",
-    "b_src_rtarg_duntrained",
-    "b_src_rtarg_dunsup",
-    "b_src_rtarg_dtarg",
-];
+/// A row of Table III: which B predicts the target, with whose R and D.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum TransferRow {
+    /// B(s) with untrained weights.
+    Random,
+    /// B(s) trained on the target.
+    BTargS,
+    /// RDB trained on the target.
+    RdbTarg,
+    /// The source's B(s).
+    BSrcS,
+    /// The source's B(s, l, h) with the source's R and D.
+    RdbSrc,
+    /// The source's B with the target's R and an untrained D.
+    BSrcRtargDuntrained,
+    /// The source's B with the target's R and D_unsup (target images only).
+    BSrcRtargDunsup,
+    /// The source's B with the target's R and D (weakly supervised).
+    BSrcRtargDtarg,
+}
 
-/// What each row is, for the report.
-pub(crate) fn row_label(row: &str) -> &'static str {
-    match row {
-        "random" => "B(s) with untrained weights",
-        "b_targ_s" => "B_targ(s), trained on the target",
-        "rdb_targ" => "B_targ(s, l, h) with R_targ, D_targ (supervised on the target)",
-        "b_src_s" => "B_src(s)",
-        "rdb_src" => "B_src(s, l, h) with R_src, D_src",
-        "b_src_rtarg_duntrained" => "B_src with R_targ, D_untrained",
-        "b_src_rtarg_dunsup" => "B_src with R_targ, D_unsup_targ (target images only)",
-        "b_src_rtarg_dtarg" => "B_src with R_targ, D_targ (weakly supervised)",
-        _ => "",
+impl TransferRow {
+    /// Every row, in the table's order.
+    pub const ALL: [Self; 8] = [
+        Self::Random,
+        Self::BTargS,
+        Self::RdbTarg,
+        Self::BSrcS,
+        Self::RdbSrc,
+        Self::BSrcRtargDuntrained,
+        Self::BSrcRtargDunsup,
+        Self::BSrcRtargDtarg,
+    ];
+
+    /// The row's model name in `metrics.json` and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Random => "random",
+            Self::BTargS => "b_targ_s",
+            Self::RdbTarg => "rdb_targ",
+            Self::BSrcS => "b_src_s",
+            Self::RdbSrc => "rdb_src",
+            Self::BSrcRtargDuntrained => "b_src_rtarg_duntrained",
+            Self::BSrcRtargDunsup => "b_src_rtarg_dunsup",
+            Self::BSrcRtargDtarg => "b_src_rtarg_dtarg",
+        }
+    }
+
+    /// What the row is, for the report.
+    pub(crate) fn label(self) -> &'static str {
+        match self {
+            Self::Random => "B(s) with untrained weights",
+            Self::BTargS => "B_targ(s), trained on the target",
+            Self::RdbTarg => "B_targ(s, l, h) with R_targ, D_targ (supervised on the target)",
+            Self::BSrcS => "B_src(s)",
+            Self::RdbSrc => "B_src(s, l, h) with R_src, D_src",
+            Self::BSrcRtargDuntrained => "B_src with R_targ, D_untrained",
+            Self::BSrcRtargDunsup => "B_src with R_targ, D_unsup_targ (target images only)",
+            Self::BSrcRtargDtarg => "B_src with R_targ, D_targ (weakly supervised)",
+        }
+    }
+
+    /// The conditions of the target's scene modules (trained at the
+    /// source's sizes) the row reads: `noise` for R_targ, whose R every row
+    /// with the target's R reads, and `agents` for the weakly supervised D.
+    fn scene_modules(self) -> &'static [DCondition] {
+        match self {
+            Self::BSrcRtargDuntrained | Self::BSrcRtargDunsup => &[DCondition::Noise],
+            Self::BSrcRtargDtarg => &[DCondition::Noise, DCondition::Agents],
+            _ => &[],
+        }
+    }
+}
+
+impl std::fmt::Display for TransferRow {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for TransferRow {
+    /// The rows there are, for the command line to print after the bad name.
+    type Err = String;
+
+    fn from_str(name: &str) -> std::result::Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|r| r.name() == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|r| r.name()).collect();
+                format!("the rows are {}", names.join(", "))
+            })
     }
 }
 
 /// One side of the experiment: a task's fold and the config it trains with.
 #[derive(Debug, Clone)]
 pub struct TransferTask {
-    /// `crowd` or `robot`: the target's scene name in `metrics.json`.
-    pub name: String,
+    /// The task: its name is the target's scene name in `metrics.json`.
+    pub task: Task,
     /// The fold (its test scene is what the target is scored on).
     pub fold: String,
     /// The task's config.
@@ -122,16 +190,10 @@ enum Which {
     TargetAtSourceShape,
 }
 
-const S: BInputs = BInputs {
-    latent: false,
-    hidden: false,
-};
-const SLH: BInputs = BInputs {
-    latent: true,
-    hidden: true,
-};
+const S: BInputs = BInputs::S;
+const SLH: BInputs = BInputs::SLH;
 
-fn b_of<'a>(fold: &'a TrainedFold, inputs: BInputs, task: &str) -> Result<&'a AgentLstm> {
+fn b_of(fold: &TrainedFold, inputs: BInputs, task: Task) -> Result<&AgentLstm> {
     fold.b
         .iter()
         .find(|(i, _)| *i == inputs)
@@ -144,45 +206,27 @@ fn b_of<'a>(fold: &'a TrainedFold, inputs: BInputs, task: &str) -> Result<&'a Ag
         })
 }
 
-fn trained<'a>(what: Option<&'a TrainedFold>, row: &str) -> Result<&'a TrainedFold> {
+fn trained(what: Option<&TrainedFold>, row: impl std::fmt::Display) -> Result<&TrainedFold> {
     what.ok_or_else(|| Error::Model(format!("row {row}: its modules were not trained")))
-}
-
-/// Checks that every name in `rows` is a row of [`ROWS`].
-pub fn check_rows(rows: &[String]) -> Result<()> {
-    match rows.iter().find(|r| !ROWS.contains(&r.as_str())) {
-        Some(bad) => Err(Error::Data(format!(
-            "transfer row {bad:?}: the rows are {ROWS:?}"
-        ))),
-        None => Ok(()),
-    }
 }
 
 /// The target's scene modules, R, R adapted and D, at the source's latent
 /// and hidden sizes with D conditioned on `condition`.
-fn shaped(source: &TransferTask, target: &TransferTask, condition: &str) -> TrainConfig {
+fn shaped(source: &TransferTask, target: &TransferTask, condition: DCondition) -> TrainConfig {
     let mut c = target.config.clone();
     c.r.latent = source.config.r.latent;
     c.d.hidden = source.config.d.hidden;
-    c.d.condition = condition.to_string();
+    c.d.condition = condition;
     c
 }
 
-/// The D conditions of the target's scene modules that `rows` read:
-/// `noise` (`D_unsup`, whose R every row with the target's R reads) and
-/// `agents` (the weakly supervised `D_targ` of `b_src_rtarg_dtarg`).
-fn scene_module_conditions(rows: &[String]) -> Vec<&'static str> {
-    let wants = |names: &[&str]| rows.iter().any(|r| names.contains(&r.as_str()));
+/// The D conditions of the target's scene modules that `rows` read, each once.
+fn scene_module_conditions(rows: &[TransferRow]) -> Vec<DCondition> {
     let mut out = Vec::new();
-    if wants(&[
-        "b_src_rtarg_duntrained",
-        "b_src_rtarg_dunsup",
-        "b_src_rtarg_dtarg",
-    ]) {
-        out.push("noise");
-    }
-    if wants(&["b_src_rtarg_dtarg"]) {
-        out.push("agents");
+    for c in rows.iter().flat_map(|r| r.scene_modules()) {
+        if !out.contains(c) {
+            out.push(*c);
+        }
     }
     out
 }
@@ -192,7 +236,7 @@ fn scene_module_conditions(rows: &[String]) -> Vec<&'static str> {
 pub fn scene_module_configs(
     source: &TransferTask,
     target: &TransferTask,
-    rows: &[String],
+    rows: &[TransferRow],
 ) -> Vec<TrainConfig> {
     scene_module_conditions(rows)
         .into_iter()
@@ -211,7 +255,7 @@ fn load(
     Ok(FoldContract::open(&path, fold, config)?.load()?)
 }
 
-/// Runs the rows `rows` (names of [`ROWS`]) of one direction, `source` to
+/// Runs the rows `rows` of one direction, `source` to
 /// `target`: loads every module they need from the contracts training wrote, predicts the target
 /// fold's test log, scores it under that log's protocol, and writes
 /// `transfer/<target>.json`, the figures, a review log when the target is
@@ -219,17 +263,16 @@ fn load(
 pub fn transfer(
     source: &TransferTask,
     target: &TransferTask,
-    rows: &[String],
+    rows: &[TransferRow],
     paths: &ReportPaths,
     reporter: &dyn Reporter,
 ) -> Result<TransferResults> {
     let started = Instant::now();
-    check_rows(rows)?;
     let ck = &paths.checkpoints;
     let src = load(ck, &source.fold, Contract::Fold, &source.config)?;
     let tgt = load(ck, &target.fold, Contract::Fold, &target.config)?;
     let needed = scene_module_conditions(rows);
-    let scene_modules = |condition: &'static str| -> Result<Option<TrainedFold>> {
+    let scene_modules = |condition: DCondition| -> Result<Option<TrainedFold>> {
         if !needed.contains(&condition) {
             return Ok(None);
         }
@@ -237,9 +280,9 @@ pub fn transfer(
         let config = shaped(source, target, condition);
         load(ck, &target.fold, contract, &config).map(Some)
     };
-    let unsup = scene_modules("noise")?;
-    let weak = scene_modules("agents")?;
-    let untrained_d = rdb_models::feed::untrained_d(&shaped(source, target, "noise"));
+    let unsup = scene_modules(DCondition::Noise)?;
+    let weak = scene_modules(DCondition::Agents)?;
+    let untrained_d = rdb_models::feed::untrained_d(&shaped(source, target, DCondition::Noise));
     let random_b = rdb_models::feed::untrained_b(&target.config, S);
 
     let device = rdb_models::cpu_device();
@@ -256,10 +299,10 @@ pub fn transfer(
     )?;
     let windows = rdb_eval::windows(protocol, &scene.coords);
 
-    let mut plans: Vec<(&str, RowModules)> = Vec::new();
-    for row in ROWS.iter().filter(|r| rows.iter().any(|x| x == *r)) {
-        let plan = match *row {
-            "random" => RowModules {
+    let mut plans: Vec<(TransferRow, RowModules)> = Vec::new();
+    for row in TransferRow::ALL.into_iter().filter(|r| rows.contains(r)) {
+        let plan = match row {
+            TransferRow::Random => RowModules {
                 b: &random_b,
                 inputs: S,
                 frame: target.config.b.frame,
@@ -268,8 +311,8 @@ pub fn transfer(
                 r: Which::Target,
                 max_agents: target.config.max_agents,
             },
-            "b_targ_s" => RowModules {
-                b: b_of(&tgt, S, &target.name)?,
+            TransferRow::BTargS => RowModules {
+                b: b_of(&tgt, S, target.task)?,
                 inputs: S,
                 frame: target.config.b.frame,
                 d: &tgt.d,
@@ -277,8 +320,8 @@ pub fn transfer(
                 r: Which::Target,
                 max_agents: target.config.max_agents,
             },
-            "rdb_targ" => RowModules {
-                b: b_of(&tgt, SLH, &target.name)?,
+            TransferRow::RdbTarg => RowModules {
+                b: b_of(&tgt, SLH, target.task)?,
                 inputs: SLH,
                 frame: target.config.b.frame,
                 d: &tgt.d,
@@ -286,8 +329,8 @@ pub fn transfer(
                 r: Which::Target,
                 max_agents: target.config.max_agents,
             },
-            "b_src_s" => RowModules {
-                b: b_of(&src, S, &source.name)?,
+            TransferRow::BSrcS => RowModules {
+                b: b_of(&src, S, source.task)?,
                 inputs: S,
                 frame: source.config.b.frame,
                 d: &src.d,
@@ -295,8 +338,8 @@ pub fn transfer(
                 r: Which::Source,
                 max_agents: source.config.max_agents,
             },
-            "rdb_src" => RowModules {
-                b: b_of(&src, SLH, &source.name)?,
+            TransferRow::RdbSrc => RowModules {
+                b: b_of(&src, SLH, source.task)?,
                 inputs: SLH,
                 frame: source.config.b.frame,
                 d: &src.d,
@@ -304,8 +347,8 @@ pub fn transfer(
                 r: Which::Source,
                 max_agents: source.config.max_agents,
             },
-            "b_src_rtarg_duntrained" => RowModules {
-                b: b_of(&src, SLH, &source.name)?,
+            TransferRow::BSrcRtargDuntrained => RowModules {
+                b: b_of(&src, SLH, source.task)?,
                 inputs: SLH,
                 frame: source.config.b.frame,
                 d: &untrained_d,
@@ -313,8 +356,8 @@ pub fn transfer(
                 r: Which::TargetAtSourceShape,
                 max_agents: target.config.max_agents,
             },
-            "b_src_rtarg_dunsup" => RowModules {
-                b: b_of(&src, SLH, &source.name)?,
+            TransferRow::BSrcRtargDunsup => RowModules {
+                b: b_of(&src, SLH, source.task)?,
                 inputs: SLH,
                 frame: source.config.b.frame,
                 d: &trained(unsup.as_ref(), row)?.d,
@@ -322,8 +365,8 @@ pub fn transfer(
                 r: Which::TargetAtSourceShape,
                 max_agents: target.config.max_agents,
             },
-            _ => RowModules {
-                b: b_of(&src, SLH, &source.name)?,
+            TransferRow::BSrcRtargDtarg => RowModules {
+                b: b_of(&src, SLH, source.task)?,
                 inputs: SLH,
                 frame: source.config.b.frame,
                 d: &trained(weak.as_ref(), row)?.d,
@@ -354,6 +397,7 @@ pub fn transfer(
     let mut metrics = ModelScores::new();
     let mut by_row: Vec<(&str, Vec<Vec<Forecast>>)> = Vec::new();
     for (row, plan) in &plans {
+        let row = row.name();
         let p = Predictor {
             d: plan.d,
             b: plan.b,
@@ -397,18 +441,19 @@ pub fn transfer(
     let figure = paths
         .out
         .join("figures")
-        .join(format!("transfer_{}_trajectories.png", target.name));
+        .join(format!("transfer_{}_trajectories.png", target.task));
     crate::figures::trajectories(
         &figure,
         &scene,
         &windows,
         &by_row,
         &[
-            "rdb_targ",
-            "b_src_s",
-            "b_src_rtarg_dunsup",
-            "b_src_rtarg_dtarg",
-        ],
+            TransferRow::RdbTarg,
+            TransferRow::BSrcS,
+            TransferRow::BSrcRtargDunsup,
+            TransferRow::BSrcRtargDtarg,
+        ]
+        .map(TransferRow::name),
     )?;
     if protocol == Protocol::Robot {
         let review = paths
@@ -418,8 +463,8 @@ pub fn transfer(
         crate::review::write(&review, &scene, &windows, &by_row, &tgt, config)?;
     }
     let results = TransferResults {
-        target: target.name.clone(),
-        source: source.name.clone(),
+        target: target.task.to_string(),
+        source: source.task.to_string(),
         source_fold: source.fold.clone(),
         target_fold: target.fold.clone(),
         protocol,
@@ -430,4 +475,38 @@ pub fn transfer(
     results.save(&paths.out)?;
     crate::write_documents(&paths.out)?;
     Ok(results)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_parse_from_their_names_and_nothing_else() {
+        for row in TransferRow::ALL {
+            assert_eq!(row.name().parse::<TransferRow>(), Ok(row));
+            assert!(!row.label().is_empty());
+        }
+        let err = "b_src".parse::<TransferRow>().unwrap_err();
+        assert!(err.contains("b_src_rtarg_dtarg"), "{err}");
+    }
+
+    #[test]
+    fn only_the_rows_with_the_target_r_need_scene_modules() {
+        let all = scene_module_conditions(&TransferRow::ALL);
+        assert_eq!(all, [DCondition::Noise, DCondition::Agents]);
+        let supervised = [
+            TransferRow::Random,
+            TransferRow::BTargS,
+            TransferRow::RdbTarg,
+            TransferRow::BSrcS,
+            TransferRow::RdbSrc,
+        ];
+        assert!(scene_module_conditions(&supervised).is_empty());
+        // The untrained D still reads R_targ, which the noise modules train.
+        assert_eq!(
+            scene_module_conditions(&[TransferRow::BSrcRtargDuntrained]),
+            [DCondition::Noise]
+        );
+    }
 }

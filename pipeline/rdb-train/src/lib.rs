@@ -249,7 +249,7 @@ fn train(
         Contract::whole(paths.contract.as_deref())
     } else {
         Contract::SceneModules {
-            condition: &config.d.condition,
+            condition: config.d.condition,
         }
     };
     write_contract(
@@ -710,9 +710,8 @@ impl<'a> FoldRun<'a> {
     /// training scenes, then the same in metres on the benchmark split.
     fn b_plans(&self, r_key: &str, d_key: &str) -> Result<Vec<BPlan<'a>>> {
         let config = self.config;
-        let mut variants = vec![config.b.parsed_inputs()?];
-        for a in &config.ablations {
-            let v = BInputs::parse(a)?;
+        let mut variants = vec![config.b.inputs];
+        for &v in &config.ablations {
             if !variants.contains(&v) {
                 variants.push(v);
             }

@@ -2,7 +2,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use rdb_core::{Task, TrainConfig};
-use rdb_report::{TRANSFER_ROWS, TransferTask};
+use rdb_report::{TransferRow, TransferTask};
 use rdb_train::TrainPaths;
 
 use super::report::DataArgs;
@@ -20,7 +20,7 @@ pub(crate) struct TransferCommand {
     crowd_fold: String,
     /// Rows of the table to run (comma-separated); all by default.
     #[arg(long, value_delimiter = ',')]
-    rows: Vec<String>,
+    rows: Vec<TransferRow>,
     /// A TOML file overriding the crowd task's default config.
     #[arg(long)]
     crowd_config: Option<PathBuf>,
@@ -60,7 +60,7 @@ impl TransferCommand {
             let config = TrainConfig::load(name, file.as_deref(), &self.sets)
                 .with_context(|| format!("resolving the {name} config"))?;
             Ok(TransferTask {
-                name: name.to_string(),
+                task: name,
                 fold,
                 config,
             })
@@ -82,12 +82,11 @@ impl TransferCommand {
             Target::Crowd => vec![(&robot, &crowd)],
             Target::Both => vec![(&crowd, &robot), (&robot, &crowd)],
         };
-        let rows: Vec<String> = if self.rows.is_empty() {
-            TRANSFER_ROWS.iter().map(|r| r.to_string()).collect()
+        let rows = if self.rows.is_empty() {
+            TransferRow::ALL.to_vec()
         } else {
             self.rows.clone()
         };
-        rdb_report::check_transfer_rows(&rows)?;
         let paths = self.data.paths(self.reports.join(&self.run));
         let train = TrainPaths {
             tables: paths.tables.clone(),
@@ -104,9 +103,12 @@ impl TransferCommand {
                 rdb_train::train_scene_modules(&target.fold, &config, &train, &bars)?;
             }
             let r = rdb_report::transfer(source, target, &rows, &paths, &bars)
-                .with_context(|| format!("transfer from {} to {}", source.name, target.name))?;
+                .with_context(|| format!("transfer from {} to {}", source.task, target.task))?;
             let h = r.horizon();
-            for row in TRANSFER_ROWS.iter().filter(|x| r.metrics.contains_key(**x)) {
+            for row in TransferRow::ALL.map(TransferRow::name) {
+                if !r.metrics.contains_key(row) {
+                    continue;
+                }
                 let cell = |name: &str| {
                     r.metrics
                         .get(name)
