@@ -156,13 +156,14 @@ pub struct BConfig {
     #[serde(default)]
     pub rotate: bool,
     /// The frame the paper protocol's Bs (normalised pixels) read and
-    /// predict in: `scene` (the protocol's axes) or `agent` (origin at the
+    /// predict in: `scene` (the protocol's axes), `agent` (origin at the
     /// agent's last observed position, +x along its last heading; an agent
-    /// standing still keeps the scene's axes).
+    /// standing still keeps the scene's axes) or `agent_speed` (the agent's,
+    /// measured in its own mean observed step).
     #[serde(default)]
     pub frame: crate::BFrame,
-    /// The frame of the benchmark protocol's Bs (ground-plane metres):
-    /// `agent` by default, since each camera's world origin is its own and a
+    /// The frame of the benchmark protocol's Bs (ground-plane metres), one
+    /// of `b.frame`'s: `agent` by default, since each camera's world origin is its own and a
     /// B in the scene's axes reads positions no other camera shares
     /// (docs/experiments/13).
     #[serde(default = "BConfig::agent_frame")]

@@ -40,6 +40,15 @@ impl Space {
         }
     }
 
+    /// A walker's step in B's units (`unit()` scales it there): 0.01 image
+    /// heights, 0.4 m, the step `OFFSET_SCALE` makes of order one.
+    pub const TYPICAL_STEP: f64 = 0.01;
+
+    /// The slowest pace a speed-scaled frame divides by, as a share of the
+    /// typical step (0.1 m a step on the ground): slower agents, and those
+    /// standing still, are measured at this pace so their frame stays finite.
+    pub const SLOWEST_PACE: f64 = 0.25;
+
     /// The suffix of a B stage's name in this space (`b`, `b_ground`).
     pub fn stage_suffix(self) -> &'static str {
         match self {
@@ -61,6 +70,10 @@ pub enum BFrame {
     /// The agent's: origin at its last observed position, +x along its last
     /// observed heading (see [`AgentFrame::fit`]).
     Agent,
+    /// The agent's, and in units of its own speed: its mean observed step
+    /// becomes the length of a typical step (see [`AgentFrame::fit_speed`]),
+    /// so that B learns the shape of a path, not its pace.
+    AgentSpeed,
 }
 
 /// A similarity transform from a protocol's coordinates to B's: translate
@@ -90,6 +103,27 @@ impl AgentFrame {
         match frame {
             BFrame::Scene => Self::scene(space),
             BFrame::Agent => Self::fit(space, track, reference),
+            BFrame::AgentSpeed => Self::fit_speed(space, track, reference),
+        }
+    }
+
+    /// [`Self::fit`], with the unit set so that the agent's mean step
+    /// between present positions up to `reference` is [`Space::TYPICAL_STEP`]
+    /// long; a pace below [`Space::SLOWEST_PACE`] of it (or no step at all)
+    /// counts as that pace.
+    pub fn fit_speed(space: Space, track: &[Option<[f64; 2]>], reference: usize) -> Self {
+        let upto = &track[..=reference.min(track.len().saturating_sub(1))];
+        let steps: Vec<f64> = upto
+            .windows(2)
+            .filter_map(|w| Some((w[0]?, w[1]?)))
+            .map(|(a, b)| (b[0] - a[0]).hypot(b[1] - a[1]))
+            .collect();
+        let typical = Space::TYPICAL_STEP * space.unit();
+        let pace = (steps.iter().sum::<f64>() / steps.len().max(1) as f64)
+            .max(Space::SLOWEST_PACE * typical);
+        Self {
+            unit: space.unit() * pace / typical,
+            ..Self::fit(space, track, reference)
         }
     }
 
@@ -233,28 +267,53 @@ mod tests {
     }
 
     #[test]
+    fn the_speed_frame_measures_a_path_in_its_own_steps() {
+        let track = [Some([0.0, 0.0]), Some([0.3, 0.4]), Some([0.6, 0.8])];
+        let f = AgentFrame::of(BFrame::AgentSpeed, Space::Ground, &track, 2);
+        // Steps of 0.5 m become typical steps, along +x.
+        assert!(close(f.to_local([0.9, 1.2]), [Space::TYPICAL_STEP, 0.0]));
+        for p in [[0.0, 0.0], [3.0, -2.0]] {
+            assert!(close(f.to_world(f.to_local(p)), p));
+        }
+        // The same path walked twice as fast reads the same in its frame.
+        let fast: Vec<Option<[f64; 2]>> = track
+            .iter()
+            .map(|p| p.map(|p| p.map(|v| 2.0 * v)))
+            .collect();
+        let g = AgentFrame::of(BFrame::AgentSpeed, Space::Ground, &fast, 2);
+        assert!(close(g.to_local([1.8, 2.4]), f.to_local([0.9, 1.2])));
+        // Standing still: the slowest pace, finite.
+        let still = [Some([2.0, 3.0]); 4];
+        let s = AgentFrame::of(BFrame::AgentSpeed, Space::Image, &still, 3);
+        let q = s.to_local([2.0 + Space::SLOWEST_PACE * Space::TYPICAL_STEP, 3.0]);
+        assert!(close(q, [Space::TYPICAL_STEP, 0.0]), "{q:?}");
+    }
+
+    #[test]
     fn a_turned_gaussian_covers_the_same_points() {
         let track = [Some([0.0, 0.0]), Some([0.3, -0.4])];
-        let f = AgentFrame::fit(Space::Ground, &track, 1);
         let (sigma, rho) = ([0.01, 0.004], 0.3);
-        let (ws, wr) = f.gaussian_to_world(sigma, rho);
-        let mahalanobis = |d: [f64; 2], s: [f64; 2], r: f64| {
-            let (a, b) = (d[0] / s[0], d[1] / s[1]);
-            (a * a - 2.0 * r * a * b + b * b) / (1.0 - r * r)
-        };
-        // The same offsets from the centre, in either frame, are equally inside.
-        for d in [[0.01, 0.0], [0.0, 0.004], [-0.007, 0.003], [0.02, 0.02]] {
-            let centre = [0.1, 0.05];
-            let (a, b) = (
-                f.to_world(centre),
-                f.to_world([centre[0] + d[0], centre[1] + d[1]]),
-            );
-            let dw = [b[0] - a[0], b[1] - a[1]];
-            let (m_local, m_world) = (mahalanobis(d, sigma, rho), mahalanobis(dw, ws, wr));
-            assert!(
-                (m_local - m_world).abs() < 1e-6 * m_local.max(1.0),
-                "{m_local} {m_world}"
-            );
+        for frame in [BFrame::Agent, BFrame::AgentSpeed] {
+            let f = AgentFrame::of(frame, Space::Ground, &track, 1);
+            let (ws, wr) = f.gaussian_to_world(sigma, rho);
+            let mahalanobis = |d: [f64; 2], s: [f64; 2], r: f64| {
+                let (a, b) = (d[0] / s[0], d[1] / s[1]);
+                (a * a - 2.0 * r * a * b + b * b) / (1.0 - r * r)
+            };
+            // The same offsets from the centre, in either frame, are equally inside.
+            for d in [[0.01, 0.0], [0.0, 0.004], [-0.007, 0.003], [0.02, 0.02]] {
+                let centre = [0.1, 0.05];
+                let (a, b) = (
+                    f.to_world(centre),
+                    f.to_world([centre[0] + d[0], centre[1] + d[1]]),
+                );
+                let dw = [b[0] - a[0], b[1] - a[1]];
+                let (m_local, m_world) = (mahalanobis(d, sigma, rho), mahalanobis(dw, ws, wr));
+                assert!(
+                    (m_local - m_world).abs() < 1e-6 * m_local.max(1.0),
+                    "{m_local} {m_world}"
+                );
+            }
         }
     }
 }
