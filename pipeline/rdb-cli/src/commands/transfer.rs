@@ -20,7 +20,7 @@ pub(crate) struct TransferCommand {
     crowd_fold: String,
     /// Rows of the table to run (comma-separated); all by default.
     #[arg(long, value_delimiter = ',')]
-    rows: Vec<TransferRow>,
+    rows: Vec<String>,
     /// A TOML file overriding the crowd task's default config.
     #[arg(long)]
     crowd_config: Option<PathBuf>,
@@ -82,10 +82,17 @@ impl TransferCommand {
             Target::Crowd => vec![(&robot, &crowd)],
             Target::Both => vec![(&crowd, &robot), (&robot, &crowd)],
         };
+        // Parsed here, not by clap, so that a bad name is one line of error.
         let rows = if self.rows.is_empty() {
             TransferRow::ALL.to_vec()
         } else {
-            self.rows.clone()
+            self.rows
+                .iter()
+                .map(|r| {
+                    r.parse()
+                        .map_err(|e| anyhow::anyhow!("transfer row {r:?}: {e}"))
+                })
+                .collect::<anyhow::Result<_>>()?
         };
         let paths = self.data.paths(self.reports.join(&self.run));
         let train = TrainPaths {
