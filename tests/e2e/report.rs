@@ -793,19 +793,24 @@ fn robot_fold_reports(layouts: &str, task: &str, fold: &str) {
     // The probe reads the same contract and writes beside the report.
     let out = ok(&[&["probe"][..], &common, &read].concat());
     let probe = read_json(&run.join(format!("probe/{fold}.json")));
-    let rows = probe["rows"].as_array().unwrap();
-    let features: Vec<&str> = rows
-        .iter()
-        .map(|r| r["features"].as_str().unwrap())
-        .collect();
-    assert_eq!(features, ["s", "l", "h", "s,h"], "{out}");
+    for (frame, expected) in [
+        ("scene_frame", &["s", "l", "h", "s,h"][..]),
+        ("agent_frame", &["s", "l", "h", "c", "s,c", "s,h"][..]),
+    ] {
+        let rows = probe[frame]["rows"].as_array().unwrap();
+        let features: Vec<&str> = rows
+            .iter()
+            .map(|r| r["features"].as_str().unwrap())
+            .collect();
+        assert_eq!(features, expected, "{out}");
+        for r in rows {
+            let a = r["test_accuracy"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&a), "{r}");
+        }
+    }
     // One gripper, 47 windows of 90 frames per configuration.
     assert_eq!(probe["test_windows"].as_u64(), Some(47), "{probe}");
     assert_eq!(probe["train_windows"].as_u64(), Some(4 * 47), "{probe}");
-    for r in rows {
-        let a = r["test_accuracy"].as_f64().unwrap();
-        assert!((0.0..=1.0).contains(&a), "{r}");
-    }
 }
 
 /// One unsupervised transfer row, crowd to robot, through ingest, train and

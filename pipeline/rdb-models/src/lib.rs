@@ -15,6 +15,7 @@
 
 mod b;
 mod backend;
+mod crop;
 mod d;
 pub mod feed;
 mod foreground;
@@ -28,6 +29,7 @@ pub use b::{
     offset_target,
 };
 pub use backend::{BACKEND, cpu_device};
+pub use crop::{CROP_FEATURES, CROP_HALF, CROP_SIDE, agent_crop};
 pub use d::{MdnOutput, MdnRnn, MdnRnnConfig};
 pub use feed::{agents_vector, encode_all, frames_tensor, host_floats, weights_sha256};
 pub use foreground::{

@@ -31,30 +31,46 @@ impl ProbeCommand {
         let p = rdb_report::probe::probe_fold(fold, &config, &paths)
             .with_context(|| format!("probing fold {fold}"))?;
         let path = p.save(&out)?;
-        let rows: Vec<Vec<String>> = p
-            .rows
-            .iter()
-            .map(|r| {
-                vec![
-                    r.features.clone(),
-                    r.width.to_string(),
-                    format!("{:.1} %", r.train_accuracy * 100.0),
-                    format!("{:.1} %", r.test_accuracy * 100.0),
-                ]
-            })
-            .collect();
-        print_table(
-            &["features", "width", "train accuracy", "test accuracy"],
-            &rows,
-        );
+        for (title, table) in [
+            ("in the image's axes", &p.scene_frame),
+            ("in the agent's frame", &p.agent_frame),
+        ] {
+            println!("direction {title}:");
+            let mut header = vec!["features", "width", "train accuracy", "test accuracy"];
+            if table.rows.iter().any(|r| r.cv_error_explained.is_some()) {
+                header.push("CV error explained");
+            }
+            print_table(&header, &rows(table));
+            println!(
+                "chance (the training majority class) {:.1} % on the test scene",
+                table.chance * 100.0
+            );
+        }
         println!(
-            "direction of the displacement at step {} (8 sectors and \"stays\"): {} training windows, {} test windows; chance (the training majority class) {:.1} % on the test scene. Written: {}",
+            "direction of the displacement at step {} (8 sectors and \"stays\"): {} training windows, {} test windows. Written: {}",
             p.horizon,
             p.train_windows,
             p.test_windows,
-            p.chance * 100.0,
             path.display()
         );
         Ok(())
     }
+}
+
+/// A probe table's rows as printed.
+fn rows(table: &rdb_report::probe::ProbeTable) -> Vec<Vec<String>> {
+    table
+        .rows
+        .iter()
+        .map(|r| {
+            let mut row = vec![
+                r.features.clone(),
+                r.width.to_string(),
+                format!("{:.1} %", r.train_accuracy * 100.0),
+                format!("{:.1} %", r.test_accuracy * 100.0),
+            ];
+            row.extend(r.cv_error_explained.map(|e| format!("{:.1} %", e * 100.0)));
+            row
+        })
+        .collect()
 }
