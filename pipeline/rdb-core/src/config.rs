@@ -120,7 +120,7 @@ pub struct DConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BConfig {
-    /// What B reads besides the position: `s`, `s,l`, `s,h` or `s,l,h`.
+    /// What B reads besides the position: `s`, then any of `l` (R's latent), `h` (D's state) and `c` (the agent's crop of the frame): `s,h`, `s,l,h`, `s,c`.
     #[serde(with = "inputs_label")]
     #[schemars(with = "String")]
     pub inputs: BInputs,
@@ -269,6 +269,11 @@ pub struct BInputs {
     pub latent: bool,
     /// D's hidden state `h_t`.
     pub hidden: bool,
+    /// The agent's own crop of the last observed frame, turned with its
+    /// frame ([`crate::agent_crop`]). Left out of the contract when unset,
+    /// so folds written before it read the same.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub crop: bool,
 }
 
 impl BInputs {
@@ -276,14 +281,16 @@ impl BInputs {
     pub const S: Self = Self {
         latent: false,
         hidden: false,
+        crop: false,
     };
     /// B(s, l, h): RDB's B.
     pub const SLH: Self = Self {
         latent: true,
         hidden: true,
+        crop: false,
     };
 
-    /// Parses `s`, `s,l`, `s,h` or `s,l,h`.
+    /// Parses `s` followed by any of `l`, `h`, `c` (`s,h`, `s,c`, `s,l,h`).
     pub fn parse(inputs: &str) -> Result<Self> {
         Self::parsed(inputs).map_err(Error::Config)
     }
@@ -291,50 +298,73 @@ impl BInputs {
     /// [`Self::parse`] with the bare message, for serde to place.
     fn parsed(inputs: &str) -> std::result::Result<Self, String> {
         let parts: Vec<&str> = inputs.split(',').map(str::trim).collect();
-        if parts.first() != Some(&"s") || parts.iter().any(|p| !["s", "l", "h"].contains(p)) {
+        let rest = &parts[1..];
+        if parts[0] != "s" || rest.iter().any(|p| !["l", "h", "c"].contains(p)) {
             return Err(format!(
-                "B inputs {inputs:?}: expected s, s,l, s,h or s,l,h"
+                "B inputs {inputs:?}: expected s, then any of l, h and c (s,l,h; s,c)"
             ));
         }
         Ok(Self {
-            latent: parts.contains(&"l"),
-            hidden: parts.contains(&"h"),
+            latent: rest.contains(&"l"),
+            hidden: rest.contains(&"h"),
+            crop: rest.contains(&"c"),
         })
     }
 
-    /// Whether B reads a scene vector at all (all but B(s)).
+    /// Whether B reads R or D (all but B(s) and B(s, c)).
     pub fn reads_scene(self) -> bool {
         self.latent || self.hidden
     }
 
-    /// Width of B's scene vector: l_t and/or h_t.
+    /// Width of B's scene vector: l_t, h_t and the crop, those it reads.
     pub fn scene_width(self, latent: usize, hidden: usize) -> usize {
-        usize::from(self.latent) * latent + usize::from(self.hidden) * hidden
+        usize::from(self.latent) * latent
+            + usize::from(self.hidden) * hidden
+            + usize::from(self.crop) * crate::CROP_FEATURES
     }
 
     /// The model this B is in `metrics.json`, the review logs and the
-    /// tables: `rdb` (s, l, h), `b_lstm` (the paper's B(s)), `b_s_l`, `b_s_h`.
+    /// tables: `rdb` (s, l, h), `b_lstm` (the paper's B(s)), else its
+    /// ablation folder's name (`b_s_l`, `b_s_c`).
     pub fn model_name(self) -> &'static str {
-        match (self.latent, self.hidden) {
-            (true, true) => "rdb",
-            (false, false) => "b_lstm",
-            (true, false) => "b_s_l",
-            (false, true) => "b_s_h",
+        match (self.latent, self.hidden, self.crop) {
+            (true, true, false) => "rdb",
+            (false, false, false) => "b_lstm",
+            _ => self.ablation_stage(),
         }
     }
 
     /// The checkpoint folder's name of this B as an ablation variant (the
-    /// configured B's folder is `b`): `b_s`, `b_s_l`, `b_s_h`, `b_s_l_h`.
+    /// configured B's folder is `b`): `b_s`, `b_s_l`, `b_s_h`, `b_s_l_h`,
+    /// each with `_c` where it reads the crop.
     pub fn ablation_stage(self) -> &'static str {
-        match (self.latent, self.hidden) {
-            (false, false) => "b_s",
-            (true, false) => "b_s_l",
-            (false, true) => "b_s_h",
-            (true, true) => "b_s_l_h",
+        match (self.latent, self.hidden, self.crop) {
+            (false, false, false) => "b_s",
+            (true, false, false) => "b_s_l",
+            (false, true, false) => "b_s_h",
+            (true, true, false) => "b_s_l_h",
+            (false, false, true) => "b_s_c",
+            (true, false, true) => "b_s_l_c",
+            (false, true, true) => "b_s_h_c",
+            (true, true, true) => "b_s_l_h_c",
         }
     }
 
-    /// The inputs as written in the config: `s`, `s,l`, `s,h` or `s,l,h`.
+    /// [`Self::ablation_stage`] of the B in metres.
+    pub fn ground_stage(self) -> &'static str {
+        match (self.latent, self.hidden, self.crop) {
+            (false, false, false) => "b_s_ground",
+            (true, false, false) => "b_s_l_ground",
+            (false, true, false) => "b_s_h_ground",
+            (true, true, false) => "b_s_l_h_ground",
+            (false, false, true) => "b_s_c_ground",
+            (true, false, true) => "b_s_l_c_ground",
+            (false, true, true) => "b_s_h_c_ground",
+            (true, true, true) => "b_s_l_h_c_ground",
+        }
+    }
+
+    /// The inputs as written in the config: `s`, `s,l`, `s,h`, `s,l,h`, then `,c`.
     pub fn label(self) -> String {
         let mut s = String::from("s");
         if self.latent {
@@ -342,6 +372,9 @@ impl BInputs {
         }
         if self.hidden {
             s.push_str(",h");
+        }
+        if self.crop {
+            s.push_str(",c");
         }
         s
     }
@@ -694,11 +727,16 @@ mod tests {
 
     #[test]
     fn each_b_has_one_model_name_one_ablation_folder_and_its_label_parses_back() {
-        let all = ["s", "s,l", "s,h", "s,l,h"].map(|s| BInputs::parse(s).unwrap());
+        let all = [
+            "s", "s,l", "s,h", "s,l,h", "s,c", "s,l,c", "s,h,c", "s,l,h,c",
+        ]
+        .map(|s| BInputs::parse(s).unwrap());
         let names: std::collections::BTreeSet<_> = all.iter().map(|b| b.model_name()).collect();
         let folders: std::collections::BTreeSet<_> =
             all.iter().map(|b| b.ablation_stage()).collect();
-        assert_eq!((names.len(), folders.len()), (4, 4));
+        let ground: std::collections::BTreeSet<_> = all.iter().map(|b| b.ground_stage()).collect();
+        assert_eq!((names.len(), folders.len(), ground.len()), (8, 8, 8));
+        assert!(BInputs::parse("s,x").is_err() && BInputs::parse("l,h").is_err());
         assert_eq!(all[3].model_name(), "rdb");
         assert_eq!(all[0].model_name(), "b_lstm");
         for b in all {
@@ -723,7 +761,8 @@ mod tests {
             c.b.inputs,
             BInputs {
                 latent: false,
-                hidden: true
+                hidden: true,
+                crop: false,
             }
         );
         assert!(TrainConfig::load(Task::Crowd, None, &["r.epoch=2".into()]).is_err());

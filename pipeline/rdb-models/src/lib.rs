@@ -15,7 +15,6 @@
 
 mod b;
 mod backend;
-mod crop;
 mod d;
 pub mod feed;
 mod foreground;
@@ -29,7 +28,6 @@ pub use b::{
     offset_target,
 };
 pub use backend::{BACKEND, cpu_device};
-pub use crop::{CROP_FEATURES, CROP_HALF, CROP_SIDE, agent_crop};
 pub use d::{MdnOutput, MdnRnn, MdnRnnConfig};
 pub use feed::{agents_vector, encode_all, frames_tensor, host_floats, weights_sha256};
 pub use foreground::{

@@ -35,7 +35,7 @@ pub use document::write_documents;
 pub use results::{FoldResults, SweepPoint};
 pub use transfer::{TransferResults, TransferRow, TransferTask, scene_module_configs, transfer};
 
-use crate::predict::{BCoords, Predictor};
+use crate::predict::{BCoords, CropSource, Predictor};
 use crate::scene::EvalScene;
 
 /// A failure of the report stage, naming the file or fold.
@@ -205,6 +205,7 @@ fn forecasts(
                 },
             };
             let device = rdb_models::cpu_device();
+            let background = inputs.crop.then(|| rdb_models::background(&scene.images));
             let p = Predictor {
                 d: &trained.d,
                 b,
@@ -216,6 +217,10 @@ fn forecasts(
                 temperature,
                 future_frames: config.eval.future_frames,
                 coords,
+                crops: background.as_deref().map(|background| CropSource {
+                    images: &scene.images,
+                    background,
+                }),
                 device: &device,
             };
             learned_forecasts(scene, windows, &p, config.seed, model.name(), reporter)?

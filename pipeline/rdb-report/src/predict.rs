@@ -39,8 +39,20 @@ pub(crate) struct Predictor<'a> {
     pub(crate) future_frames: bool,
     /// Where B's positions live and the frame it reads them in.
     pub(crate) coords: BCoords<'a>,
+    /// The frames a B that reads the crop takes it from; `None` for the others.
+    pub(crate) crops: Option<CropSource<'a>>,
     /// Where the tensors live.
     pub(crate) device: &'a Device,
+}
+
+/// The scene's frames (indexed as the windows' frames) and their
+/// background, for the agent-centric crop ([`rdb_core::agent_crop`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CropSource<'a> {
+    /// One 64x64 frame per frame of the tracks.
+    pub(crate) images: &'a [Vec<u8>],
+    /// The scene's background ([`rdb_models::background`]).
+    pub(crate) background: &'a [u8],
 }
 
 /// Where a B's positions live (the windows it is given are in the same
@@ -259,6 +271,7 @@ impl Predictor<'_> {
                 }
                 None => None,
             };
+            let scene = joined(scene, b.crops.clone());
             let input = self.t3(next, [rows, 1, AGENT_FEATURES]);
             let (g, state) = self.b.forward(input, scene, b.state.take());
             b.state = Some(state);
@@ -340,9 +353,13 @@ impl Predictor<'_> {
         let mut feats = Vec::with_capacity(warm_rows * obs * AGENT_FEATURES);
         let mut warm_last = Vec::with_capacity(warm_rows);
         let mut warm_frames = Vec::with_capacity(warm_rows);
+        let mut crops = Vec::new();
         let space = self.coords.space();
         for win in windows {
             for a in &win.agents {
+                if self.inputs.crop {
+                    crops.extend(self.crop(win.start + obs - 1, &a.observed)?);
+                }
                 let frame = AgentFrame::of(self.coords.frame, space, &a.observed, obs - 1);
                 let local: Vec<Option<[f64; 2]>> = a
                     .observed
@@ -362,13 +379,19 @@ impl Predictor<'_> {
                 warm_frames.push(frame);
             }
         }
+        let crops = self
+            .inputs
+            .crop
+            .then(|| self.t3(crops, [warm_rows, 1, rdb_core::CROP_FEATURES]));
+        let warm_scene = warm_scene.map(|s| s.select(0, self.ints(&layout.window_of_warm)));
         let (g, warm_state) = self.b.forward(
             self.t3(feats, [warm_rows, obs, AGENT_FEATURES]),
-            warm_scene.map(|s| s.select(0, self.ints(&layout.window_of_warm))),
+            joined(warm_scene, crops.clone().map(|c| c.repeat_dim(1, obs))),
             None,
         );
         let warm_gauss = last_gaussian(&g.mu, &g.sigma, &g.rho, obs)?;
         Ok(BState {
+            crops: crops.map(|c| c.select(0, self.ints(&layout.warm_of_row))),
             gauss: layout.warm_of_row.iter().map(|&r| warm_gauss[r]).collect(),
             last: layout.warm_of_row.iter().map(|&r| warm_last[r]).collect(),
             frames: layout.warm_of_row.iter().map(|&r| warm_frames[r]).collect(),
@@ -467,6 +490,34 @@ impl Predictor<'_> {
     fn latent(&self) -> usize {
         self.latents.first().map_or(0, Vec::len)
     }
+
+    /// The crop of frame `frame` around an agent whose observed positions
+    /// (B's space) are `observed`, in its frame over normalised pixels.
+    fn crop(&self, frame: usize, observed: &[Option<[f64; 2]>]) -> Result<Vec<f32>> {
+        let src = self.crops.ok_or_else(|| {
+            Error::Model("a B that reads the crop, predicting without the scene's frames".into())
+        })?;
+        let image = src.images.get(frame).ok_or_else(|| {
+            Error::Data(format!(
+                "the crop: no frame {frame} among {}",
+                src.images.len()
+            ))
+        })?;
+        let track: Vec<Option<[f64; 2]>> = observed
+            .iter()
+            .map(|p| p.map(|p| self.coords.in_image(p)))
+            .collect();
+        let at = AgentFrame::fit(Space::Image, &track, observed.len() - 1);
+        Ok(rdb_core::agent_crop(image, src.background, &at))
+    }
+}
+
+/// Two parts of B's scene vector side by side, either of which may be absent.
+fn joined(a: Option<Tensor<3>>, b: Option<Tensor<3>>) -> Option<Tensor<3>> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(Tensor::cat(vec![a, b], 2)),
+        (a, b) => a.or(b),
+    }
 }
 
 /// D during a batch's rollouts: its mixture for the next latent, its LSTM
@@ -481,6 +532,8 @@ struct DState {
 /// offset, the last position in the agent's frame, that frame, and its
 /// LSTM state.
 struct BState {
+    /// Each row's crop `[rows, 1, CROP_FEATURES]`, for a B that reads it.
+    crops: Option<Tensor<3>>,
     gauss: Vec<Step>,
     last: Vec<[f64; 2]>,
     frames: Vec<AgentFrame>,
@@ -695,6 +748,7 @@ mod tests {
                 inputs: BInputs {
                     latent: true,
                     hidden: false,
+                    crop: false,
                 },
                 latents: &latents,
                 max_agents: 3,
@@ -703,6 +757,7 @@ mod tests {
                 temperature: 0.21,
                 future_frames,
                 coords: BCoords::IMAGE,
+                crops: None,
                 device: &device,
             }
             .predict(&tracks, &[window], &[7])

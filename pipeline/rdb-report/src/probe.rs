@@ -11,7 +11,7 @@
 //!
 //! Twice: with the direction in the image's axes, and in the agent's frame
 //! at its last observed step (as B reads it), where a scene input attached
-//! to the agent, its crop of the frame ([`rdb_models::agent_crop`]), can say
+//! to the agent, its crop of the frame ([`rdb_core::agent_crop`]), can say
 //! "a person ahead" the same way in every scene.
 
 use std::path::{Path, PathBuf};
@@ -127,6 +127,9 @@ struct Samples {
 /// Rows of a table: a name and its features on the training and test windows.
 type FeatureSets = Vec<(&'static str, Vec<Vec<f32>>, Vec<Vec<f32>>)>;
 
+/// Constant velocity's residuals on the training and the test windows.
+type Residuals<'a> = (&'a [[f32; 2]], &'a [[f32; 2]]);
+
 /// Probes the trained fold `fold` (its contract as the report reads it).
 pub fn probe_fold(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Result<ProbeResults> {
     let contract = crate::open_fold(fold, config, paths)?;
@@ -204,7 +207,7 @@ fn table(
     sets: FeatureSets,
     y_train: &[usize],
     y_test: &[usize],
-    residuals: Option<(&[[f32; 2]], &[[f32; 2]])>,
+    residuals: Option<Residuals>,
     device: &Device,
 ) -> Result<ProbeTable> {
     let mut counts = [0usize; CLASSES];
@@ -297,7 +300,7 @@ fn add_scene(
                     .collect(),
             );
             into.c
-                .push(rdb_models::agent_crop(image, &background, &frame));
+                .push(rdb_core::agent_crop(image, &background, &frame));
             let local_end = frame.to_local(*end);
             into.y_agent.push(class_ahead(local_end));
             let cv = const_velocity(&a.observed, horizon).map_or([0.0; 2], |p| frame.to_local(p));

@@ -412,6 +412,8 @@ pub fn transfer(
                 frame: plan.frame,
                 ground: None,
             },
+            // The rows' Bs read R and D, never the crop.
+            crops: None,
             device: &device,
         };
         let with_agents = windows.iter().filter(|w| !w.agents.is_empty()).count();

@@ -61,6 +61,8 @@ pub(crate) fn split_validation(
 /// One B training sample: every agent seen in a window, its positions and presence.
 #[derive(Debug, Clone)]
 pub(crate) struct AgentTracks {
+    /// The agents' ids, ascending.
+    pub(crate) ids: Vec<i64>,
     /// Positions `[agents][len]` in the space the window was read in
     /// (normalised pixels or metres), zero where absent.
     pub(crate) positions: Vec<Vec<[f32; 2]>>,
@@ -101,7 +103,11 @@ pub(crate) fn agent_tracks(per_frame: &[FrameAgents], start: usize, len: usize) 
             }
         }
     }
-    AgentTracks { positions, present }
+    AgentTracks {
+        ids,
+        positions,
+        present,
+    }
 }
 
 #[cfg(test)]

@@ -924,6 +924,8 @@ impl<'a> FoldRun<'a> {
             });
         }
         let hidden = to_train.iter().any(|v| v.hidden);
+        let crop_at = (to_train.iter().any(|v| v.crop))
+            .then(|| stages::BView::of(&config.b, space).reference);
         // D_unsup's noise for B's windows is drawn from the run's seed too.
         seed_init(
             &self.plain,
@@ -955,8 +957,9 @@ impl<'a> FoldRun<'a> {
             len,
             config.b.validation,
         );
-        let b_windows =
-            |w: &[data::Window]| stages::b_windows(&data, w, d, hidden, space, &self.plain);
+        let b_windows = |w: &[data::Window]| {
+            stages::b_windows(&data, w, d, hidden, crop_at, space, &self.plain)
+        };
         Ok(stages::BSets {
             train: b_windows(&train)?,
             validation: b_windows(&validation)?,
@@ -1151,9 +1154,22 @@ pub fn test_scores(
     };
     seed_init(&device, config.seed, "b/test_windows");
     let hidden = models.b.iter().any(|(v, _)| v.hidden);
-    let all = data::windows(data.scenes, data.seq_len + 1);
-    let windows = stages::b_windows(&data, &all, &models.d, hidden, Space::Image, &device)?;
     let view = stages::BView::of(&config.b, Space::Image);
+    let crop_at = models
+        .b
+        .iter()
+        .any(|(v, _)| v.crop)
+        .then_some(view.reference);
+    let all = data::windows(data.scenes, data.seq_len + 1);
+    let windows = stages::b_windows(
+        &data,
+        &all,
+        &models.d,
+        hidden,
+        crop_at,
+        Space::Image,
+        &device,
+    )?;
     models
         .b
         .iter()
@@ -1173,12 +1189,7 @@ fn b_stage_name(i: usize, v: BInputs, space: Space) -> &'static str {
         (Space::Image, true) => Stage::B.name(),
         (Space::Image, false) => v.ablation_stage(),
         (Space::Ground, true) => "b_ground",
-        (Space::Ground, false) => match (v.latent, v.hidden) {
-            (false, false) => "b_s_ground",
-            (true, false) => "b_s_l_ground",
-            (false, true) => "b_s_h_ground",
-            (true, true) => "b_s_l_h_ground",
-        },
+        (Space::Ground, false) => v.ground_stage(),
     }
 }
 

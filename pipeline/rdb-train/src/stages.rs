@@ -253,6 +253,9 @@ pub(crate) struct BWindow {
     /// `h_t`, `[len - 1][hidden]` flattened; empty when no variant reads it.
     hidden: Vec<f32>,
     tracks: data::AgentTracks,
+    /// Each agent's crop of the frame at B's reference step,
+    /// `[agents][CROP_FEATURES]`; empty when no variant reads it.
+    crops: Vec<Vec<f32>>,
 }
 
 impl BWindow {
@@ -261,15 +264,20 @@ impl BWindow {
         !self.tracks.positions.is_empty()
     }
 
-    /// The scene vector a B with `inputs` reads, `[len - 1][scene]` flattened.
-    fn scene(&self, inputs: BInputs, t: usize) -> Vec<f32> {
+    /// The scene vector agent `k` reads under `inputs`, `[t][scene]`
+    /// flattened: the window's `l_t` and `h_t`, then the agent's crop, which
+    /// is the same at every step (as when the report predicts, where the
+    /// last observed frame is the one there is).
+    fn scene(&self, inputs: BInputs, t: usize, k: usize) -> Vec<f32> {
         let parts = [(inputs.latent, &self.latent), (inputs.hidden, &self.hidden)];
+        let crop = inputs.crop.then(|| self.crops[k].as_slice());
         let mut out = Vec::new();
         for step in 0..t {
             for (_, part) in parts.iter().filter(|(used, _)| *used) {
                 let width = part.len() / t;
                 out.extend_from_slice(&part[step * width..(step + 1) * width]);
             }
+            out.extend_from_slice(crop.unwrap_or_default());
         }
         out
     }
@@ -278,12 +286,14 @@ impl BWindow {
 /// Precomputes B's `windows` (of `d.seq_len + 1` frames): `l_t` from frozen
 /// R latents and, when `hidden`, `h_t` from D (run from a zero state at each
 /// window's start, as the authors do); the tracks in `space` (D always
-/// reads normalised pixels).
+/// reads normalised pixels); and, given `crop_at` (B's reference step), each
+/// agent's crop of that step's frame.
 pub(crate) fn b_windows(
     d: &DData,
     windows: &[Window],
     frozen: &MdnRnn,
     hidden: bool,
+    crop_at: Option<usize>,
     space: Space,
     device: &Device,
 ) -> Result<Vec<BWindow>> {
@@ -292,6 +302,14 @@ pub(crate) fn b_windows(
         .iter()
         .map(|s| data::positions(s, space))
         .collect::<Result<_>>()?;
+    let backgrounds: Vec<Vec<u8>> = match crop_at {
+        Some(_) => d
+            .scenes
+            .iter()
+            .map(|s| rdb_models::background(&s.images))
+            .collect(),
+        None => Vec::new(),
+    };
     let t = d.seq_len;
     let mut out = Vec::with_capacity(windows.len());
     for chunk in windows.chunks(64) {
@@ -305,14 +323,58 @@ pub(crate) fn b_windows(
         let l = host_floats(z_in)?;
         let (l_per, h_per) = (l.len() / chunk.len(), h.len() / chunk.len());
         for (i, w) in chunk.iter().enumerate() {
+            let tracks = data::agent_tracks(positions[w.scene], w.start, t + 1);
+            let crops = crop_at.map_or_else(Vec::new, |at| {
+                let scene = &d.scenes[w.scene];
+                window_crops(
+                    scene,
+                    &backgrounds[w.scene],
+                    w.start,
+                    t + 1,
+                    at,
+                    &tracks.ids,
+                )
+            });
             out.push(BWindow {
                 latent: l[i * l_per..(i + 1) * l_per].to_vec(),
                 hidden: h[i * h_per..(i + 1) * h_per].to_vec(),
-                tracks: data::agent_tracks(positions[w.scene], w.start, t + 1),
+                tracks,
+                crops,
             });
         }
     }
     Ok(out)
+}
+
+/// The crop of frame `start + at` for each agent of `ids` in the window of
+/// `len` frames from `start`, in the agent's frame over normalised pixels
+/// at that step (whatever space B reads: the crop is in the image); zero
+/// for an agent not yet seen by then.
+fn window_crops(
+    scene: &SceneTables,
+    background: &[u8],
+    start: usize,
+    len: usize,
+    at: usize,
+    ids: &[i64],
+) -> Vec<Vec<f32>> {
+    let image_tracks = data::agent_tracks(&scene.agents, start, len);
+    ids.iter()
+        .map(|id| {
+            let Ok(k) = image_tracks.ids.binary_search(id) else {
+                return vec![0.0; rdb_core::CROP_FEATURES];
+            };
+            let track: Vec<Option<[f64; 2]>> = (image_tracks.positions[k].iter())
+                .zip(&image_tracks.present[k])
+                .map(|(p, &here)| here.then(|| [f64::from(p[0]), f64::from(p[1])]))
+                .collect();
+            if track[..=at].iter().all(Option::is_none) {
+                return vec![0.0; rdb_core::CROP_FEATURES];
+            }
+            let frame = AgentFrame::fit(Space::Image, &track, at);
+            rdb_core::agent_crop(&scene.images[start + at], background, &frame)
+        })
+        .collect()
 }
 
 /// How a B sees its windows' tracks: in which space and frame, and which
@@ -468,9 +530,8 @@ fn b_batch(
     let (mut pos, mut next, mut mask, mut scene) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut n, mut width) = (0, 0);
     for (i, w) in windows.iter().enumerate() {
-        let window_scene = w.scene(inputs, t);
-        width = window_scene.len() / t;
-        for (p, present) in w.tracks.positions.iter().zip(&w.tracks.present) {
+        let agents = w.tracks.positions.iter().zip(&w.tracks.present);
+        for (k, (p, present)) in agents.enumerate() {
             let p: Cow<[[f32; 2]]> = match angles {
                 Some(a) => p.iter().map(|&q| turned(q, a[i])).collect(),
                 None => Cow::Borrowed(p),
@@ -491,8 +552,10 @@ fn b_batch(
                 });
                 mask.push(if scored { 1.0f32 } else { 0.0 });
             }
-            // Every agent of a window reads the same scene vector.
-            scene.extend_from_slice(&window_scene);
+            // The window's l_t and h_t are every agent's; the crop is its own.
+            let agent_scene = w.scene(inputs, t, k);
+            width = agent_scene.len() / t;
+            scene.extend_from_slice(&agent_scene);
             n += 1;
         }
     }
@@ -600,7 +663,14 @@ mod tests {
                         .map(|k| ((i + k) % 7) as f32 / 7.0)
                         .collect(),
                     hidden: (0..t).map(|k| -(k as f32)).collect(),
-                    tracks: data::AgentTracks { positions, present },
+                    crops: (0..agents)
+                        .map(|a| vec![10.0 + a as f32; rdb_core::CROP_FEATURES])
+                        .collect(),
+                    tracks: data::AgentTracks {
+                        ids: (0..agents as i64).collect(),
+                        positions,
+                        present,
+                    },
                 }
             })
             .collect()
@@ -613,6 +683,7 @@ mod tests {
         let all_inputs = BInputs {
             latent: true,
             hidden: true,
+            crop: false,
         };
         let b = AgentLstmConfig::new(latent + 1)
             .with_embedding(8)
@@ -710,12 +781,34 @@ mod tests {
 
     #[test]
     fn each_variant_reads_its_part_of_the_scene_vector_step_by_step() {
-        let w = &windows(1, 2, 2)[0];
-        let read = |latent, hidden| w.scene(BInputs { latent, hidden }, 2);
+        let w = &windows(2, 2, 2)[1];
+        let read = |latent, hidden, crop, k| {
+            w.scene(
+                BInputs {
+                    latent,
+                    hidden,
+                    crop,
+                },
+                2,
+                k,
+            )
+        };
         let (l, h) = (&w.latent, &w.hidden);
-        assert_eq!(read(true, true), [l[0], l[1], h[0], l[2], l[3], h[1]]);
-        assert_eq!(read(true, false), l[..]);
-        assert_eq!(read(false, true), h[..]);
-        assert!(read(false, false).is_empty());
+        assert_eq!(
+            read(true, true, false, 0),
+            [l[0], l[1], h[0], l[2], l[3], h[1]]
+        );
+        assert_eq!(read(true, false, false, 0), l[..]);
+        assert_eq!(read(false, true, false, 0), h[..]);
+        assert!(read(false, false, false, 0).is_empty());
+        // The crop follows l_t and h_t at every step, and is the agent's own.
+        let n = rdb_core::CROP_FEATURES;
+        let with_crop = read(false, true, true, 0);
+        assert_eq!(with_crop.len(), 2 * (1 + n));
+        assert_eq!(
+            (with_crop[0], with_crop[1], with_crop[n + 1]),
+            (h[0], 10.0, h[1])
+        );
+        assert_eq!(read(false, false, true, 0), vec![10.0; 2 * n]);
     }
 }

@@ -3,8 +3,8 @@
 //! whatever the agent's heading or the camera. R's latent and D's state are
 //! one vector per frame, shared by its agents; this is one per agent.
 
-use rdb_core::AgentFrame;
-use rdb_core::tables::FRAME_SIDE;
+use crate::AgentFrame;
+use crate::tables::FRAME_SIDE;
 
 /// Samples along each side of the crop (odd: the middle one is the agent).
 pub const CROP_SIDE: usize = 9;
@@ -49,7 +49,7 @@ fn pixel(p: [f64; 2]) -> Option<usize> {
 }
 
 /// The larger change of `r - g` and `g - b` between two pixels, which
-/// CLAHE's brightness changes move little (see `FOREGROUND_THRESHOLD`).
+/// CLAHE's brightness changes move little (as R's foreground test does).
 fn chroma_distance(p: &[u8], q: &[u8]) -> u8 {
     let chroma = |x: &[u8]| {
         [
@@ -65,8 +65,8 @@ fn chroma_distance(p: &[u8], q: &[u8]) -> u8 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rdb_core::Space;
-    use rdb_core::tables::FRAME_BYTES;
+    use crate::Space;
+    use crate::tables::FRAME_BYTES;
 
     /// A grey frame with a red pixel at (row, col).
     fn frame_with_red(row: usize, col: usize) -> Vec<u8> {
