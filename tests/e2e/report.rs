@@ -11,11 +11,11 @@ use serde_json::Value;
 use super::train::{TINY, fixture, train_args_with};
 use super::{fails, ok, s};
 
-/// TINY with B's ablation variants of Table II and a small evaluation.
+/// TINY with B's ablation variants of Table II, B(s, c), and a small evaluation.
 fn config(dir: &Path) -> PathBuf {
     let text = TINY.replace(
         "ablations = []\n",
-        "ablations = [\"s\", \"s,l\", \"s,h\"]\n",
+        "ablations = [\"s\", \"s,l\", \"s,h\", \"s,c\"]\n",
     ) + "[eval]\nsamples = 4\ntemperature = 0.21\ntemperature_sweep = [0.21, 1.0]\nsweep_stride = 8\n";
     let path = dir.join("report.toml");
     std::fs::write(&path, text).unwrap();
@@ -300,6 +300,8 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
         ("b_s", "image"),
         ("b_ground", "ground"),
         ("b_s_ground", "ground"),
+        ("b_s_c", "image"),
+        ("b_s_c_ground", "ground"),
     ] {
         assert!(
             spaces.contains(&(stage, space)),
@@ -324,6 +326,7 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
                 "b_lstm@best4",
                 "b_s_l",
                 "b_s_h",
+                "b_s_c",
                 "const_vel",
                 "linear",
             ] {
@@ -405,6 +408,7 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
         ("rdb", "rdb@mean", Scored::Mean),
         ("rdb", "rdb@best4", Scored::Best),
         ("b_lstm", "b_lstm@mean", Scored::Mean),
+        ("b_s_c", "b_s_c@mean", Scored::Mean),
     ] {
         let msgs = predictions(&paper_log, model);
         for h in [8usize, 12] {
@@ -423,6 +427,7 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
         ("const_vel", "const_vel", Scored::First),
         ("rdb", "rdb@mean", Scored::Mean),
         ("rdb", "rdb@best4", Scored::Best),
+        ("b_s_c", "b_s_c@mean", Scored::Mean),
     ] {
         let (ade, fde, n) = scores_over_agents(&predictions(&bench_log, model), which, 12);
         let score = &m["benchmark"]["zara01"][variant]["12"];
