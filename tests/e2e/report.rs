@@ -800,7 +800,7 @@ fn robot_fold_reports(layouts: &str, task: &str, fold: &str) {
     let probe = read_json(&run.join(format!("probe/{fold}.json")));
     for (frame, expected) in [
         ("scene_frame", &["s", "l", "h", "s,h"][..]),
-        ("agent_frame", &["s", "l", "h", "c", "s,c", "s,h"][..]),
+        ("agent_frame", &["s", "l", "h", "c", "fg", "s,c", "s,h"][..]),
     ] {
         let rows = probe[frame]["rows"].as_array().unwrap();
         let features: Vec<&str> = rows

@@ -341,10 +341,15 @@ fn table_ii(doc: &mut Vec<Block>, c: &FoldDoc) {
         ("b_s_h", "B(s, h)"),
         ("rdb", "B(s, l, h) = RDB"),
     ];
+    // Beyond the paper's four rows, B(s, c) where the run trained it.
+    let crop = [("b_s_c", "B(s, c): the agent's crop")]
+        .into_iter()
+        .filter(|(model, _)| m.get(Protocol::Paper, AVERAGE, model, 12).is_some());
     let rows = ablation
-        .iter()
+        .into_iter()
+        .chain(crop)
         .map(|(model, label)| {
-            let mut row = vec![(*label).to_string()];
+            let mut row = vec![label.to_string()];
             for h in [8, 12] {
                 row.push(pair(m.get(Protocol::Paper, AVERAGE, model, h)));
                 row.push(pair(m.get(

@@ -24,6 +24,7 @@ pub(crate) fn model_colour(model: &str) -> RGBColor {
         "b_lstm" => RGBColor(31, 119, 180),
         "b_s_l" => RGBColor(148, 103, 189),
         "b_s_h" => RGBColor(140, 86, 75),
+        "b_s_c" => RGBColor(255, 127, 14),
         "const_vel" => RGBColor(44, 160, 44),
         "linear" => RGBColor(127, 127, 127),
         _ => RGBColor(0, 0, 0),
@@ -377,6 +378,115 @@ fn losses(path: &Path, fold: &str, stages: &[(String, Vec<f64>)]) -> Result<()> 
         }
         Ok(())
     })
+}
+
+/// One half of a crop as a `CROP_SIDE`-pixel square, ahead up and the
+/// agent's left on the left: grey for brightness, orange for foreground.
+fn crop_tile(part: &[f32], foreground: bool) -> image::RgbImage {
+    use rdb_core::CROP_SIDE;
+    let mut img = image::RgbImage::new(CROP_SIDE as u32, CROP_SIDE as u32);
+    for i in 0..CROP_SIDE {
+        for j in 0..CROP_SIDE {
+            let v = (part[i * CROP_SIDE + j].clamp(0.0, 1.0) * 255.0) as u8;
+            let rgb = if foreground { [v, v / 3, 0] } else { [v, v, v] };
+            let (row, col) = (CROP_SIDE - 1 - i, CROP_SIDE - 1 - j);
+            img.put_pixel(col as u32, row as u32, image::Rgb(rgb));
+        }
+    }
+    img
+}
+
+/// What B(s, c) reads: the showcase window's last observed frame (shown
+/// 6x) with each agent's crop outlined, turned with its heading, and for up
+/// to six agents the crop itself, brightness and foreground strength, its
+/// rows running ahead (up) and its columns to the agent's left and right.
+pub(crate) fn crops(path: &Path, scene: &EvalScene, windows: &[Window]) -> Result<()> {
+    use rdb_core::{AgentFrame, CROP_HALF, CROP_SIDE, Space};
+    let horizon = scene.protocol.max_horizon();
+    let Some(w) = showcase(windows, horizon) else {
+        return Ok(());
+    };
+    let obs = scene.protocol.observe();
+    let image = &scene.images[w.start + obs - 1];
+    let background = rdb_models::background(&scene.images);
+    let agents: Vec<(i64, AgentFrame)> = w
+        .agents
+        .iter()
+        .filter(|a| a.observed.last().is_some_and(Option::is_some))
+        .take(6)
+        .map(|a| (a.id, AgentFrame::fit(Space::Image, &a.observed, obs - 1)))
+        .collect();
+    let (big, cell) = (384u32, 90u32);
+    let panel_x = big as i32 + 24;
+    png(
+        path,
+        (panel_x as u32 + 2 * (cell + 10) + 70, big + 60),
+        |root| {
+            root.draw(&Text::new(
+            format!(
+                "{}: each agent's crop of its last observed frame (frame {}), turned with its heading",
+                scene.name,
+                scene.norm.frames[w.start + obs - 1]
+            ),
+            (8, 8),
+            ("sans-serif", 15),
+        ))
+        .map_err(s)?;
+            let frame = image::RgbImage::from_raw(64, 64, image.clone()).ok_or("frame size")?;
+            let shown =
+                image::imageops::resize(&frame, big, big, image::imageops::FilterType::Nearest);
+            if let Some(el) =
+                BitMapElement::with_owned_buffer((0, 36), (big, big), shown.into_raw())
+            {
+                root.draw(&el).map_err(s)?;
+            }
+            // (row, col) in normalised pixels to the shown frame's (x, y).
+            let at = |p: [f64; 2]| ((p[1] * big as f64) as i32, 36 + (p[0] * big as f64) as i32);
+            for (k, (id, f)) in agents.iter().enumerate() {
+                let colour = rdb_core::agent_rgb(*id);
+                let colour = RGBColor(colour[0], colour[1], colour[2]);
+                let h = CROP_HALF;
+                let corners = [[-h, -h], [h, -h], [h, h], [-h, h], [-h, -h]];
+                let outline: Vec<(i32, i32)> = corners.iter().map(|&c| at(f.to_world(c))).collect();
+                root.draw(&PathElement::new(outline, colour.stroke_width(2)))
+                    .map_err(s)?;
+                let ahead = vec![at(f.to_world([0.0, 0.0])), at(f.to_world([h, 0.0]))];
+                root.draw(&PathElement::new(ahead, colour.stroke_width(3)))
+                    .map_err(s)?;
+                let crop = rdb_core::agent_crop(image, &background, f);
+                let n = CROP_SIDE * CROP_SIDE;
+                let y = 36 + k as i32 * (big as i32 / 6);
+                for (c, part) in [&crop[..n], &crop[n..]].into_iter().enumerate() {
+                    let img = crop_tile(part, c == 1);
+                    let side = (big / 6 - 8).min(cell);
+                    let scaled = image::imageops::resize(
+                        &img,
+                        side,
+                        side,
+                        image::imageops::FilterType::Nearest,
+                    );
+                    let x = panel_x + 40 + c as i32 * (cell as i32 + 10);
+                    if let Some(el) =
+                        BitMapElement::with_owned_buffer((x, y), (side, side), scaled.into_raw())
+                    {
+                        root.draw(&el).map_err(s)?;
+                    }
+                }
+                root.draw(&Rectangle::new(
+                    [(panel_x, y + 8), (panel_x + 24, y + 32)],
+                    colour.filled(),
+                ))
+                .map_err(s)?;
+            }
+            root.draw(&Text::new(
+                "brightness      foreground".to_string(),
+                (panel_x + 40, big as i32 + 42),
+                ("sans-serif", 14),
+            ))
+            .map_err(s)?;
+            Ok(())
+        },
+    )
 }
 
 #[cfg(test)]

@@ -43,7 +43,7 @@ const L2: f32 = 1e-3;
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ProbeRow {
     /// `s` (the observed track), `l` (l_t), `h` (h_t), `c` (the agent's
-    /// crop), or two of them joined (`s,h`).
+    /// crop), `fg` (its foreground half), or two of them joined (`s,h`).
     pub features: String,
     /// Feature count.
     pub width: usize,
@@ -97,6 +97,11 @@ impl ProbeResults {
         out.join("probe").join(format!("{fold}.json"))
     }
 
+    /// `probe/<fold>_crops.png` of a run: what B(s, c) reads on the test scene.
+    pub fn crops_path(out: &Path, fold: &str) -> PathBuf {
+        out.join("probe").join(format!("{fold}_crops.png"))
+    }
+
     /// Writes `probe/<fold>.json` atomically; returns its path.
     pub fn save(&self, out: &Path) -> Result<PathBuf> {
         let path = Self::path(out, &self.fold);
@@ -130,6 +135,13 @@ type FeatureSets = Vec<(&'static str, Vec<Vec<f32>>, Vec<Vec<f32>>)>;
 /// Constant velocity's residuals on the training and the test windows.
 type Residuals<'a> = (&'a [[f32; 2]], &'a [[f32; 2]]);
 
+/// The crops' foreground strengths alone: what differs from the background
+/// (the agents), without the scene's own brightness.
+fn foreground_half(crops: &[Vec<f32>]) -> Vec<Vec<f32>> {
+    let half = rdb_core::CROP_FEATURES / 2;
+    crops.iter().map(|c| c[half..].to_vec()).collect()
+}
+
 /// Probes the trained fold `fold` (its contract as the report reads it).
 pub fn probe_fold(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Result<ProbeResults> {
     let contract = crate::open_fold(fold, config, paths)?;
@@ -144,6 +156,14 @@ pub fn probe_fold(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Resu
         let log = rdb_log::SceneLog::open(&paths.logs.join(format!("{name}.mcap")))?;
         let p = log.meta().protocol;
         let scene = EvalScene::load(&paths.tables, &paths.logs, name, p, encode)?;
+        if name == fold {
+            let windows = rdb_eval::windows(p, &scene.norm);
+            crate::figures::crops(
+                &ProbeResults::crops_path(&paths.out, fold),
+                &scene,
+                &windows,
+            )?;
+        }
         let into = if name == fold { &mut test } else { &mut train };
         add_scene(into, &scene, &models, config, &device)?;
         protocol = Some(p);
@@ -173,6 +193,7 @@ pub fn probe_fold(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Resu
         ("l", train.l.clone(), test.l.clone()),
         ("h", train.h.clone(), test.h.clone()),
         ("c", train.c.clone(), test.c.clone()),
+        ("fg", foreground_half(&train.c), foreground_half(&test.c)),
         (
             "s,c",
             joined(&train.s_agent, &train.c),
