@@ -721,6 +721,12 @@ impl<'a> FoldRun<'a> {
             .iter()
             .map(|s| s.agents_sha256.as_str())
             .collect();
+        // A B that reads the crop reads the training scenes' frames too.
+        let image_frames: Vec<&str> = self
+            .train_scenes()
+            .iter()
+            .flat_map(|s| [s.frames_sha256.as_str(), s.agents_sha256.as_str()])
+            .collect();
         // The benchmark logs' frames are not R's or D's: their latents are
         // B's inputs, so they key B.
         let ground: Vec<&str> = self
@@ -738,7 +744,11 @@ impl<'a> FoldRun<'a> {
             for (i, &inputs) in variants.iter().enumerate() {
                 let mut settings = serde_json::json!({ "b": config.b.for_inputs(inputs) });
                 unset_zero(&mut settings, "b", "validation");
+                if inputs.crop {
+                    settings["crop"] = serde_json::json!(rdb_core::CROP_VERSION);
+                }
                 let tables = match space {
+                    Space::Image if inputs.crop => &image_frames,
                     Space::Image => &image,
                     Space::Ground => {
                         settings["space"] = serde_json::json!(space);
