@@ -811,4 +811,35 @@ mod tests {
         );
         assert_eq!(read(false, false, true, 0), vec![10.0; 2 * n]);
     }
+
+    #[test]
+    fn each_agent_gets_its_own_crop_and_one_not_yet_seen_gets_zeros() {
+        use rdb_core::tables::FRAME_BYTES;
+        let mut image = vec![128u8; FRAME_BYTES];
+        image[(32 * 64 + 40) * 3] = 255;
+        let scene = SceneTables {
+            name: "s".into(),
+            frames: vec![0, 10, 20],
+            images: vec![image.clone(); 3],
+            agents: vec![
+                vec![(1, 0.5, 0.49)],
+                vec![(1, 0.5, 0.5), (2, 0.2, 0.2)],
+                vec![(2, 0.2, 0.21)],
+            ],
+            ground: None,
+            frames_sha256: String::new(),
+            agents_sha256: String::new(),
+        };
+        let bg = vec![128u8; FRAME_BYTES];
+        let crops = window_crops(&scene, &bg, 0, 3, 1, &[1, 2]);
+        let frame = |track: &[Option<[f64; 2]>]| AgentFrame::fit(Space::Image, track, 1);
+        let one = [Some([0.5, 0.49]), Some([0.5, 0.5]), None];
+        let two = [None, Some([0.2, 0.2]), Some([0.2, 0.21])];
+        assert_eq!(crops[0], rdb_core::agent_crop(&image, &bg, &frame(&one)));
+        assert_eq!(crops[1], rdb_core::agent_crop(&image, &bg, &frame(&two)));
+        assert_ne!(crops[0], crops[1]);
+        // At step 0 agent 2 has not appeared.
+        let early = window_crops(&scene, &bg, 0, 3, 0, &[1, 2]);
+        assert!(early[1].iter().all(|&v| v == 0.0) && early[0].iter().any(|&v| v != 0.0));
+    }
 }
