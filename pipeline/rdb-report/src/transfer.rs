@@ -396,6 +396,8 @@ pub fn transfer(
     let samples = config.eval.samples;
     let mut metrics = ModelScores::new();
     let mut by_row: Vec<(&str, Vec<Vec<Forecast>>)> = Vec::new();
+    let background =
+        (plans.iter().any(|(_, p)| p.inputs.crop)).then(|| rdb_models::background(&scene.images));
     for (row, plan) in &plans {
         let row = row.name();
         let p = Predictor {
@@ -412,8 +414,13 @@ pub fn transfer(
                 frame: plan.frame,
                 ground: None,
             },
-            // The rows' Bs read R and D, never the crop.
-            crops: None,
+            crops: background
+                .as_deref()
+                .filter(|_| plan.inputs.crop)
+                .map(|background| crate::predict::CropSource {
+                    images: &scene.images,
+                    background,
+                }),
             device: &device,
         };
         let with_agents = windows.iter().filter(|w| !w.agents.is_empty()).count();
