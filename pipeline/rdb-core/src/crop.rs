@@ -16,47 +16,30 @@ pub const CROP_HALF: f64 = 0.125;
 pub const CROP_FEATURES: usize = 2 * CROP_SIDE * CROP_SIDE;
 
 /// Bump when [`agent_crop`] computes something else, so that the Bs that
-/// read it (and only those) retrain: 2 pools each sample over its cell.
-pub const CROP_VERSION: u32 = 2;
-
-/// Points per side of the sub-grid each sample pools over.
-const POOL: usize = 3;
+/// read it (and only those) retrain. (Pooling each sample over its cell,
+/// measured in experiment 20, was worse on held-out cameras.)
+pub const CROP_VERSION: u32 = 1;
 
 /// The crop of `image` (a 64x64 RGB frame) around the origin of `frame` (an
 /// agent's frame over normalised pixels), turned with it: sample `(i, j)`
 /// lies `i` steps along the agent's heading and `j` across it, from
-/// `-CROP_HALF` to `CROP_HALF`, and stands for the square cell of one step
-/// around it. Each sample is the cell's mean brightness, then the largest
-/// distance of its chroma from `background`'s (the agents are what differ,
-/// and one of one to three pixels must not fall between samples), both in
-/// [0, 1], over a `POOL` x `POOL` grid of points in the cell (points
-/// outside the image count as 0).
+/// `-CROP_HALF` to `CROP_HALF`. Each sample is its nearest pixel's mean
+/// brightness, then how far its chroma is from `background`'s (the agents
+/// are what differ), both in [0, 1] and 0 outside the image.
 pub fn agent_crop(image: &[u8], background: &[u8], frame: &AgentFrame) -> Vec<f32> {
     let n = CROP_SIDE * CROP_SIDE;
     let mut out = vec![0f32; CROP_FEATURES];
     let step = 2.0 * CROP_HALF / (CROP_SIDE - 1) as f64;
-    let offsets: Vec<f64> = (0..POOL)
-        .map(|u| (u as f64 + 0.5) / POOL as f64 - 0.5)
-        .map(|o| o * step)
-        .collect();
     for i in 0..CROP_SIDE {
         for j in 0..CROP_SIDE {
-            let centre = [-CROP_HALF + i as f64 * step, -CROP_HALF + j as f64 * step];
-            let (mut brightness, mut strongest) = (0f32, 0u8);
-            for du in &offsets {
-                for dv in &offsets {
-                    let local = [centre[0] + du, centre[1] + dv];
-                    let Some(p) = pixel(frame.to_world(local)) else {
-                        continue;
-                    };
-                    let (px, bg) = (&image[p * 3..p * 3 + 3], &background[p * 3..p * 3 + 3]);
-                    brightness += px.iter().map(|&v| f32::from(v)).sum::<f32>() / (3.0 * 255.0);
-                    strongest = strongest.max(chroma_distance(px, bg));
-                }
-            }
+            let local = [-CROP_HALF + i as f64 * step, -CROP_HALF + j as f64 * step];
+            let Some(p) = pixel(frame.to_world(local)) else {
+                continue;
+            };
+            let (px, bg) = (&image[p * 3..p * 3 + 3], &background[p * 3..p * 3 + 3]);
             let k = i * CROP_SIDE + j;
-            out[k] = brightness / (POOL * POOL) as f32;
-            out[n + k] = f32::from(strongest) / 255.0;
+            out[k] = px.iter().map(|&v| f32::from(v)).sum::<f32>() / (3.0 * 255.0);
+            out[n + k] = f32::from(chroma_distance(px, bg)) / 255.0;
         }
     }
     out
@@ -129,21 +112,6 @@ mod tests {
             assert_eq!(strongest(&crop), (CROP_SIDE - 1, CROP_SIDE / 2), "{red:?}");
             assert!(crop[CROP_SIDE * CROP_SIDE..].iter().any(|&v| v > 0.9));
         }
-    }
-
-    #[test]
-    fn an_agent_of_one_pixel_between_samples_is_not_missed() {
-        let bg = vec![128u8; FRAME_BYTES];
-        let centre = [32.5 / 64.0, 32.5 / 64.0];
-        // Samples lie every 2 pixels from the agent's (32, 34, ...): 33 is between two.
-        let crop = agent_crop(&frame_with_red(32, 33), &bg, &agent(centre, [0.0, 1.0]));
-        let n = CROP_SIDE * CROP_SIDE;
-        assert!(crop[n..].iter().any(|&v| v > 0.9));
-        let (ahead, _) = strongest(&crop);
-        assert!(
-            (CROP_SIDE / 2..=CROP_SIDE / 2 + 1).contains(&ahead),
-            "{ahead}"
-        );
     }
 
     #[test]
