@@ -324,25 +324,12 @@ fn add_scene(
                 .push(rdb_core::agent_crop(image, &background, &frame));
             let local_end = frame.to_local(*end);
             into.y_agent.push(class_ahead(local_end));
-            let cv = const_velocity(&a.observed, horizon).map_or([0.0; 2], |p| frame.to_local(p));
+            let cv = frame.to_local(rdb_eval::constant_velocity(a, horizon).mean[horizon - 1]);
             into.cv_residual
                 .push([(local_end[0] - cv[0]) as f32, (local_end[1] - cv[1]) as f32]);
         }
     }
     Ok(())
-}
-
-/// Where constant velocity puts an agent `horizon` steps after its last
-/// observed point: its last step, repeated (standing if it has none).
-fn const_velocity(observed: &[Option<[f64; 2]>], horizon: usize) -> Option<[f64; 2]> {
-    let last = (*observed.last()?)?;
-    let v = observed
-        .len()
-        .checked_sub(2)
-        .and_then(|i| observed[i])
-        .map_or([0.0; 2], |p| [last[0] - p[0], last[1] - p[1]]);
-    let h = horizon as f64;
-    Some([last[0] + v[0] * h, last[1] + v[1] * h])
 }
 
 /// D's hidden state at each window's last observed step, after a warm-up
@@ -605,16 +592,5 @@ mod tests {
         let on_noise = Ridge::fit(&x, &noise, &device).unwrap();
         let fresh: Vec<[f32; 2]> = (0..300).map(|_| [rng.random(), rng.random()]).collect();
         assert!(on_noise.explained(&x, &fresh) < 0.05);
-    }
-
-    #[test]
-    fn constant_velocity_repeats_the_last_step() {
-        let track = [Some([0.0, 0.0]), Some([0.1, 0.2])];
-        assert_eq!(const_velocity(&track, 3), Some([0.4, 0.8]));
-        assert_eq!(
-            const_velocity(&[None, Some([0.5, 0.5])], 3),
-            Some([0.5, 0.5])
-        );
-        assert_eq!(const_velocity(&[Some([0.5, 0.5]), None], 3), None);
     }
 }
