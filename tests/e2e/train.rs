@@ -255,6 +255,21 @@ fn train_caches_retrains_downstream_and_repeats_its_weights() {
         );
     }
 
+    // B(s) reads neither R nor D, so it needs neither trained: alone in a
+    // new folder it trains first, to the weights it had beside D above.
+    let ck3 = tmp.path().join("ck3");
+    let out = train(
+        &tables,
+        &ck3,
+        &["--set", r#"ablations=["s"]"#, "--stage", "b_s"],
+    );
+    let trained: Vec<&str> = (out.lines())
+        .filter(|l| l.split_whitespace().nth(1) == Some("trained"))
+        .collect();
+    assert_eq!(trained.len(), 1, "only b_s trains: {out}");
+    assert_eq!(outcome(&out, "b_s"), "trained", "{out}");
+    assert!(final_weights(&ck3, "b_s") == final_weights(&ck2, "b_s"));
+
     // The test scene's frames feed only R's adaptation.
     let frames = tables.join("zara01.frames.arrow");
     let mut rows = rdb_core::tables::read_frames(&frames).unwrap();

@@ -338,30 +338,30 @@ impl BInputs {
     /// configured B's folder is `b`): `b_s`, `b_s_l`, `b_s_h`, `b_s_l_h`,
     /// each with `_c` where it reads the crop.
     pub fn ablation_stage(self) -> &'static str {
-        match (self.latent, self.hidden, self.crop) {
-            (false, false, false) => "b_s",
-            (true, false, false) => "b_s_l",
-            (false, true, false) => "b_s_h",
-            (true, true, false) => "b_s_l_h",
-            (false, false, true) => "b_s_c",
-            (true, false, true) => "b_s_l_c",
-            (false, true, true) => "b_s_h_c",
-            (true, true, true) => "b_s_l_h_c",
-        }
+        Self::STAGE_NAMES[self.index()].0
     }
 
     /// [`Self::ablation_stage`] of the B in metres.
     pub fn ground_stage(self) -> &'static str {
-        match (self.latent, self.hidden, self.crop) {
-            (false, false, false) => "b_s_ground",
-            (true, false, false) => "b_s_l_ground",
-            (false, true, false) => "b_s_h_ground",
-            (true, true, false) => "b_s_l_h_ground",
-            (false, false, true) => "b_s_c_ground",
-            (true, false, true) => "b_s_l_c_ground",
-            (false, true, true) => "b_s_h_c_ground",
-            (true, true, true) => "b_s_l_h_c_ground",
-        }
+        Self::STAGE_NAMES[self.index()].1
+    }
+
+    /// Each variant's folder names in normalised pixels and in metres, at
+    /// [`Self::index`].
+    const STAGE_NAMES: [(&'static str, &'static str); 8] = [
+        ("b_s", "b_s_ground"),
+        ("b_s_c", "b_s_c_ground"),
+        ("b_s_h", "b_s_h_ground"),
+        ("b_s_h_c", "b_s_h_c_ground"),
+        ("b_s_l", "b_s_l_ground"),
+        ("b_s_l_c", "b_s_l_c_ground"),
+        ("b_s_l_h", "b_s_l_h_ground"),
+        ("b_s_l_h_c", "b_s_l_h_c_ground"),
+    ];
+
+    /// The inputs as the bits `l h c`, indexing [`Self::STAGE_NAMES`].
+    fn index(self) -> usize {
+        usize::from(self.latent) << 2 | usize::from(self.hidden) << 1 | usize::from(self.crop)
     }
 
     /// The inputs as written in the config: `s`, `s,l`, `s,h`, `s,l,h`, then `,c`.
@@ -741,6 +741,9 @@ mod tests {
         assert_eq!(all[0].model_name(), "b_lstm");
         for b in all {
             assert_eq!(BInputs::parse(&b.label()).unwrap(), b);
+            let folder = format!("b_{}", b.label().replace(',', "_"));
+            assert_eq!(b.ablation_stage(), folder);
+            assert_eq!(b.ground_stage(), format!("{folder}_ground"));
         }
     }
 

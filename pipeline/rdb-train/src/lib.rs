@@ -12,6 +12,7 @@ mod stages;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use burn::optim::AdamConfig;
 use burn::optim::grad_clipping::GradientClippingConfig;
@@ -237,13 +238,11 @@ fn train(
         Vec::new()
     };
     let mut latents = run.latents(&r.module, Some(&r_adapted.module), &d_plan, &b_plans)?;
-    let d = run.d(&d_plan, &latents, &mut reports)?;
-    let d_valid = d.module.valid();
-    let bs = run.bs(b_plans, &r.module, &d_valid, &latents, &mut reports)?;
+    let (d, bs) = run.d_and_bs(&d_plan, b_plans, &r.module, &latents, &mut reports)?;
     let d_final = if with_b && config.d_adapt.epochs > 0 {
         run.d_adapt(d, &r_adapted, &mut latents, &mut reports)?
     } else {
-        d_valid
+        d.module.valid()
     };
     let contract = if with_b {
         Contract::whole(paths.contract.as_deref())
@@ -458,6 +457,36 @@ struct BPlan<'a> {
     stage: cache::Stage<'a>,
 }
 
+/// One B's training: its plan's place in the run's order, the plan, its
+/// fresh module and the windows of its space.
+struct BJob<'a> {
+    index: usize,
+    plan: BPlan<'a>,
+    init: AgentLstm,
+    sets: Arc<stages::BSets>,
+}
+
+impl BJob<'_> {
+    /// The order Bs start in, costliest first: metres (the larger split),
+    /// then those reading `h_t` and `l_t`.
+    fn cost(&self) -> (bool, bool, bool) {
+        let p = &self.plan;
+        (p.space == Space::Ground, p.inputs.hidden, p.inputs.latent)
+    }
+}
+
+/// A trained B: its inputs, its space and the module.
+type TrainedB = (BInputs, Space, AgentLstm);
+
+/// What the Bs that read R or D take from them: R (which encodes the
+/// benchmark split), the frozen D and R's latents of the training scenes.
+#[derive(Clone, Copy)]
+struct SceneModules<'m> {
+    r: &'m InfoVae,
+    d: &'m MdnRnn,
+    latents: &'m [Vec<Vec<f32>>],
+}
+
 impl<'a> FoldRun<'a> {
     fn new(
         fold: &'a str,
@@ -560,6 +589,18 @@ impl<'a> FoldRun<'a> {
     /// stages are reused (the caller checked they are done), so that units
     /// running side by side never write the same stage.
     fn until(&self, stage: &str, reports: &mut Vec<Reported>) -> Result<()> {
+        let r_key = self.r_stage().key;
+        let adapt_key = self.r_adapt_stage(&r_key).key;
+        let d_plan = self.d_plan(&r_key, &adapt_key);
+        let b_plans: Vec<BPlan> = (self.b_plans(&r_key, &d_plan.stage.key)?.into_iter())
+            .filter(|b| b.stage.name == stage)
+            .collect();
+        // A B that reads neither R nor D trains without them, as its key says.
+        if b_plans.iter().any(|b| !b.inputs.reads_scene()) {
+            let jobs = self.b_jobs(b_plans.into_iter().enumerate().collect(), None)?;
+            let ((), trained) = self.train_bs(jobs, reports, |_| ((), Vec::new()));
+            return trained.map(drop);
+        }
         let r = self.r(reports)?;
         if stage == Stage::R.name() {
             return Ok(());
@@ -575,22 +616,14 @@ impl<'a> FoldRun<'a> {
         if stage == Stage::RAdapt.name() {
             return Ok(());
         }
-        let adapt_key = match &adapted {
-            Some(a) => a.key.clone(),
-            None => self.r_adapt_stage(&r.key).key,
-        };
-        let d_plan = self.d_plan(&r.key, &adapt_key);
-        let b_plans: Vec<BPlan> = self
-            .b_plans(&r.key, &d_plan.stage.key)?
-            .into_iter()
-            .filter(|b| b.stage.name == stage)
-            .collect();
         let adapted_r = adapted.as_ref().map(|a| &a.module);
         let mut latents = self.latents(&r.module, adapted_r, &d_plan, &b_plans)?;
-        let d = self.d(&d_plan, &latents, reports)?;
         if !b_plans.is_empty() {
-            self.bs(b_plans, &r.module, &d.module.valid(), &latents, reports)?;
-        } else if let (true, Some(adapted)) = (stage == Stage::DAdapt.name(), &adapted) {
+            self.d_and_bs(&d_plan, b_plans, &r.module, &latents, reports)?;
+            return Ok(());
+        }
+        let d = self.d(&d_plan, &latents, reports)?;
+        if let (true, Some(adapted)) = (stage == Stage::DAdapt.name(), &adapted) {
             self.d_adapt(d, adapted, &mut latents, reports)?;
         }
         Ok(())
@@ -620,8 +653,10 @@ impl<'a> FoldRun<'a> {
         };
         let backgrounds = self.backgrounds(&scenes);
         let frames = r_frames(&scenes, &backgrounds, config.r.foreground_weight);
-        seed_init(&self.device, config.seed, Stage::R.name());
-        let init = r_config(config).init(&self.device);
+        let init = stages::with_generator(|| {
+            seed_init(&self.device, config.seed, Stage::R.name());
+            r_config(config).init(&self.device)
+        });
         let (r, report) = stages::fit_r(&self.run(&st, Stage::R), &config.r.optim, init, &frames)?;
         reports.push((Role::R, json(&r_config(config)), report));
         Ok(Keyed {
@@ -727,8 +762,13 @@ impl<'a> FoldRun<'a> {
             .iter()
             .flat_map(|s| [s.frames_sha256.as_str(), s.agents_sha256.as_str()])
             .collect();
-        // The benchmark logs' frames are not R's or D's: their latents are
-        // B's inputs, so they key B.
+        // The benchmark logs' frames are not R's or D's: their latents (and
+        // crops) are B's inputs, so they key B.
+        let ground_agents: Vec<&str> = self
+            .bench
+            .iter()
+            .map(|s| s.agents_sha256.as_str())
+            .collect();
         let ground: Vec<&str> = self
             .bench
             .iter()
@@ -747,17 +787,25 @@ impl<'a> FoldRun<'a> {
                 if inputs.crop {
                     settings["crop"] = serde_json::json!(rdb_core::CROP_VERSION);
                 }
+                let frames = inputs.crop || inputs.reads_scene();
                 let tables = match space {
                     Space::Image if inputs.crop => &image_frames,
                     Space::Image => &image,
                     Space::Ground => {
                         settings["space"] = serde_json::json!(space);
-                        &ground
+                        if frames { &ground } else { &ground_agents }
                     }
                 };
-                let key = Stage::B.key(config.seed, settings, &[r_key, d_key], tables);
+                // B(s) and B(s, c) read neither R nor D, so they need
+                // neither trained first.
+                let upstream: &[&str] = if inputs.reads_scene() {
+                    &[r_key, d_key]
+                } else {
+                    &[]
+                };
+                let key = Stage::B.key(config.seed, settings, upstream, tables);
                 let name = b_stage_name(i, inputs, space);
-                // Batches are known once B's windows are: see `bs`.
+                // Batches are known once B's windows are: see `b_jobs`.
                 let stage = self.stage(name, &key, config.b.optim.epochs, 0);
                 plans.push(BPlan {
                     inputs,
@@ -779,7 +827,8 @@ impl<'a> FoldRun<'a> {
         bs: &[BPlan],
     ) -> Result<Vec<Vec<Vec<f32>>>> {
         let d_trains = !self.will_reuse(&d.stage, Stage::D);
-        let b_trains = bs.iter().any(|b| !self.will_reuse(&b.stage, Stage::B));
+        let b_trains =
+            (bs.iter()).any(|b| b.inputs.reads_scene() && !self.will_reuse(&b.stage, Stage::B));
         let mut latents = Vec::new();
         if d_trains || b_trains {
             let r = r.valid();
@@ -828,8 +877,11 @@ impl<'a> FoldRun<'a> {
         } else {
             self.train_scenes()
         };
-        seed_init(&self.device, config.seed, Stage::D.name());
-        let init = d_config(config).init(&self.device);
+        // B(s) may be training: see `stages::with_generator`.
+        let init = stages::with_generator(|| {
+            seed_init(&self.device, config.seed, Stage::D.name());
+            d_config(config).init(&self.device)
+        });
         let (d, report) = stages::fit_d(
             &self.run(&plan.stage, Stage::D),
             &config.d.optim,
@@ -845,81 +897,148 @@ impl<'a> FoldRun<'a> {
         })
     }
 
-    /// Every B, with D frozen. One set of windows per space serves every
-    /// B that trains in it: D runs over them once. B never reads the test
-    /// scene: its windows hold positions.
-    fn bs(
+    /// D, and every B of `plans` with D frozen. The Bs that read neither R
+    /// nor D train beside D, the others once D is done (see
+    /// [`Self::train_bs`]); D_unsup draws noise at every batch, so then
+    /// every B waits for it.
+    fn d_and_bs(
         &self,
-        plans: Vec<BPlan>,
+        d_plan: &DPlan,
+        plans: Vec<BPlan<'a>>,
         r: &InfoVae,
-        d: &MdnRnn,
         latents: &[Vec<Vec<f32>>],
         reports: &mut Vec<Reported>,
-    ) -> Result<Vec<(BInputs, Space, AgentLstm)>> {
-        let config = self.config;
-        let mut windows = Vec::new();
-        for space in Space::ALL {
-            windows.push(self.b_windows(&plans, space, r, d, latents)?);
-        }
-        let of = |space: Space| &windows[if space == Space::Image { 0 } else { 1 }];
-        let jobs: Vec<(BPlan, AgentLstm)> = plans
+    ) -> Result<(Keyed<MdnRnn>, Vec<TrainedB>)> {
+        let (alone, scene): (Vec<_>, Vec<_>) = plans
             .into_iter()
-            .map(|mut p| {
-                let trained = of(p.space).train.iter().filter(|w| w.has_agents()).count();
-                p.stage.batches = stages::batches(trained, config.b.optim.batch);
-                seed_init(&self.device, config.seed, Stage::B.name());
-                let init = b_config(config, p.inputs).init(&self.device);
-                (p, init)
-            })
-            .collect();
-        // The B stages are independent given D, and one B's products are too
-        // small to keep both cores busy, so two train side by side. Their
-        // weights are drawn from the backend's one generator at their first
-        // forward pass, which `stages::epoch` keeps to one stage at a time;
-        // `b.scene_dropout` draws at every pass, so then they take turns.
-        let side_by_side = if config.b.scene_dropout > 0.0 { 1 } else { 2 };
-        let trained = stages::run_longest_first(
-            jobs,
-            side_by_side,
-            |(p, _)| (p.space == Space::Ground, p.inputs.hidden, p.inputs.latent),
-            |(p, init)| {
-                let clip = GradientClippingConfig::Norm(config.b.clip as f32);
-                let optimizer = AdamConfig::new().with_grad_clipping(Some(clip));
-                let run = self.run(&p.stage, Stage::B);
-                let view = stages::BView::of(&config.b, p.space);
-                stages::fit_b(
-                    &run,
-                    &config.b,
-                    optimizer,
-                    init,
-                    of(p.space),
-                    p.inputs,
-                    view,
-                )
-                .map(|(b, report)| (p.inputs, p.space, b.valid(), report))
-            },
+            .enumerate()
+            .partition(|(_, p)| !p.inputs.reads_scene());
+        let alone = self.b_jobs(alone, None)?;
+        let (now, mut later) = if self.config.d.noise() {
+            (Vec::new(), alone)
+        } else {
+            (alone, Vec::new())
+        };
+        let (d, bs) = self.train_bs(now, reports, |reports| {
+            let d = self.d(d_plan, latents, reports).and_then(|d| {
+                let frozen = d.module.valid();
+                let modules = SceneModules {
+                    r,
+                    d: &frozen,
+                    latents,
+                };
+                later.extend(self.b_jobs(scene, Some(modules))?);
+                Ok(d)
+            });
+            match d {
+                Ok(d) => (Ok(d), later),
+                Err(e) => (Err(e), Vec::new()),
+            }
+        });
+        Ok((d?, bs?))
+    }
+
+    /// Trains the Bs of `now` while `lead` runs on this thread, then those
+    /// it returns, two stages at a time: one B's products (and D's) are too
+    /// small to keep both cores busy. `b.scene_dropout` draws from the
+    /// backend's generator at every pass, so then they take turns. Each B's
+    /// report joins `reports` after `lead`'s, in plan order.
+    fn train_bs<T>(
+        &self,
+        now: Vec<BJob<'a>>,
+        reports: &mut Vec<Reported>,
+        lead: impl FnOnce(&mut Vec<Reported>) -> (T, Vec<BJob<'a>>),
+    ) -> (T, Result<Vec<TrainedB>>) {
+        let threads = if self.config.b.scene_dropout > 0.0 {
+            1
+        } else {
+            2
+        };
+        let (value, mut trained) = stages::run_beside(
+            now,
+            threads,
+            BJob::cost,
+            |job| self.fit_b(job),
+            || lead(reports),
         );
+        trained.sort_by_key(|(index, _)| *index);
         let mut bs = Vec::new();
-        for t in trained {
-            let (inputs, space, b, report) = t?;
-            let role = Role::B { inputs, space };
-            reports.push((role, json(&b_config(config, inputs)), report));
-            bs.push((inputs, space, b));
+        for (_, t) in trained {
+            match t {
+                Ok((inputs, space, b, report)) => {
+                    let role = Role::B { inputs, space };
+                    reports.push((role, json(&b_config(self.config, inputs)), report));
+                    bs.push((inputs, space, b));
+                }
+                Err(e) => return (value, Err(e)),
+            }
         }
-        Ok(bs)
+        (value, Ok(bs))
+    }
+
+    /// One job per plan of `plans` (each with its place in the run's
+    /// order): a fresh B and the windows of its space, built once per
+    /// space for every B that trains in it, so D runs over them once.
+    /// `modules` are what Bs that read R or D need; B never reads the test
+    /// scene: its windows hold positions.
+    fn b_jobs(
+        &self,
+        plans: Vec<(usize, BPlan<'a>)>,
+        modules: Option<SceneModules>,
+    ) -> Result<Vec<BJob<'a>>> {
+        let mut sets = Vec::new();
+        for space in Space::ALL {
+            let of_space: Vec<&BPlan> = (plans.iter().map(|(_, p)| p))
+                .filter(|p| p.space == space)
+                .collect();
+            sets.push(Arc::new(self.b_sets(&of_space, space, modules)?));
+        }
+        let config = self.config;
+        let jobs = plans.into_iter().map(|(index, mut plan)| {
+            let sets = Arc::clone(&sets[usize::from(plan.space == Space::Ground)]);
+            let trained = sets.train.iter().filter(|w| w.has_agents()).count();
+            plan.stage.batches = stages::batches(trained, config.b.optim.batch);
+            let init = stages::with_generator(|| {
+                seed_init(&self.device, config.seed, Stage::B.name());
+                b_config(config, plan.inputs).init(&self.device)
+            });
+            BJob {
+                index,
+                plan,
+                init,
+                sets,
+            }
+        });
+        Ok(jobs.collect())
+    }
+
+    /// Trains the B of `job`.
+    fn fit_b(&self, job: BJob) -> (usize, Result<(BInputs, Space, AgentLstm, StageReport)>) {
+        let BJob {
+            index,
+            plan,
+            init,
+            sets,
+        } = job;
+        let b = &self.config.b;
+        let clip = GradientClippingConfig::Norm(b.clip as f32);
+        let optimizer = AdamConfig::new().with_grad_clipping(Some(clip));
+        let run = self.run(&plan.stage, Stage::B);
+        let view = stages::BView::of(b, plan.space);
+        let trained = stages::fit_b(&run, b, optimizer, init, &sets, plan.inputs, view);
+        let trained = trained.map(|(m, report)| (plan.inputs, plan.space, m.valid(), report));
+        (index, trained)
     }
 
     /// The windows the Bs of `plans` in `space` train and validate on,
     /// empty when none of them trains: the training scenes' (with their
-    /// `latents`) in normalised pixels, the benchmark split's (encoded by
-    /// `r` here) in metres.
-    fn b_windows(
+    /// latents of `modules`) in normalised pixels, the benchmark split's
+    /// (encoded by its R here) in metres.
+    fn b_sets(
         &self,
-        plans: &[BPlan],
+        plans: &[&BPlan],
         space: Space,
-        r: &InfoVae,
-        d: &MdnRnn,
-        latents: &[Vec<Vec<f32>>],
+        modules: Option<SceneModules>,
     ) -> Result<stages::BSets> {
         let config = self.config;
         let to_train: Vec<BInputs> = plans
@@ -933,29 +1052,40 @@ impl<'a> FoldRun<'a> {
                 validation: Vec::new(),
             });
         }
-        let hidden = to_train.iter().any(|v| v.hidden);
         let crop_at = (to_train.iter().any(|v| v.crop))
             .then(|| stages::BView::of(&config.b, space).reference);
         // D_unsup's noise for B's windows is drawn from the run's seed too.
-        seed_init(
-            &self.plain,
-            config.seed,
-            &format!("b/windows{}", space.stage_suffix()),
-        );
-        let (scenes, encoded);
-        let latents = match space {
-            Space::Image => {
-                scenes = self.train_scenes();
-                &latents[..latents.len().min(scenes.len())]
-            }
-            Space::Ground => {
-                scenes = &self.bench[..];
-                let r = r.valid();
-                encoded = scenes
-                    .iter()
-                    .map(|s| encode_all(&r, &s.images, &self.plain))
-                    .collect::<Result<Vec<_>, _>>()?;
-                &encoded[..]
+        let suffix = space.stage_suffix();
+        stages::with_generator(|| {
+            seed_init(&self.plain, config.seed, &format!("b/windows{suffix}"))
+        });
+        let scenes = match space {
+            Space::Image => self.train_scenes(),
+            Space::Ground => &self.bench[..],
+        };
+        let encoded;
+        let (latents, feed): (&[Vec<Vec<f32>>], _) = match modules {
+            None => (&[], stages::Feed::Tracks),
+            Some(m) => {
+                let latents = match space {
+                    Space::Image => &m.latents[..m.latents.len().min(scenes.len())],
+                    Space::Ground => {
+                        let r = m.r.valid();
+                        encoded = (scenes.iter())
+                            .map(|s| encode_all(&r, &s.images, &self.plain))
+                            .collect::<Result<Vec<_>, _>>()?;
+                        &encoded[..]
+                    }
+                };
+                let hidden = to_train.iter().any(|v| v.hidden);
+                (
+                    latents,
+                    if hidden {
+                        stages::Feed::Hidden(m.d)
+                    } else {
+                        stages::Feed::Latents
+                    },
+                )
             }
         };
         let data = self.d_data(scenes, latents, config.b.seq_len);
@@ -967,9 +1097,8 @@ impl<'a> FoldRun<'a> {
             len,
             config.b.validation,
         );
-        let b_windows = |w: &[data::Window]| {
-            stages::b_windows(&data, w, d, hidden, crop_at, space, &self.plain)
-        };
+        let b_windows =
+            |w: &[data::Window]| stages::b_windows(&data, w, feed, crop_at, space, &self.plain);
         Ok(stages::BSets {
             train: b_windows(&train)?,
             validation: b_windows(&validation)?,
@@ -1163,7 +1292,11 @@ pub fn test_scores(
         noise: models.d_noise,
     };
     seed_init(&device, config.seed, "b/test_windows");
-    let hidden = models.b.iter().any(|(v, _)| v.hidden);
+    let feed = if models.b.iter().any(|(v, _)| v.hidden) {
+        stages::Feed::Hidden(&models.d)
+    } else {
+        stages::Feed::Latents
+    };
     let view = stages::BView::of(&config.b, Space::Image);
     let crop_at = models
         .b
@@ -1171,15 +1304,7 @@ pub fn test_scores(
         .any(|(v, _)| v.crop)
         .then_some(view.reference);
     let all = data::windows(data.scenes, data.seq_len + 1);
-    let windows = stages::b_windows(
-        &data,
-        &all,
-        &models.d,
-        hidden,
-        crop_at,
-        Space::Image,
-        &device,
-    )?;
+    let windows = stages::b_windows(&data, &all, feed, crop_at, Space::Image, &device)?;
     models
         .b
         .iter()

@@ -2,7 +2,7 @@
 //! losses are custom: MMD, mixture and bivariate negative log-likelihoods).
 
 use std::borrow::Cow;
-use std::sync::Mutex;
+use std::sync::{Condvar, Mutex};
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -59,42 +59,124 @@ pub(crate) struct Run<'a> {
     pub(crate) seed: u64,
 }
 
-/// Runs `work` on every job, `threads` at a time, starting the costliest
-/// first (by `cost`, highest first) so that the last to finish is a short
-/// one; the results come back in the jobs' order.
-pub(crate) fn run_longest_first<J: Send, R: Send, C: Ord>(
+/// Runs `lead` on the calling thread while `threads - 1` workers take
+/// `jobs`, costliest first (by `cost`, highest first, so that the last to
+/// finish is a short one); the jobs `lead` returns then join the queue and
+/// the calling thread serves it too. Returns `lead`'s value and every
+/// job's result, in the order the jobs were given (`jobs`, then `lead`'s).
+pub(crate) fn run_beside<J: Send, R: Send, T, C: Ord>(
     jobs: Vec<J>,
     threads: usize,
-    cost: impl Fn(&J) -> C,
+    cost: impl Fn(&J) -> C + Sync,
     work: impl Fn(J) -> R + Sync,
-) -> Vec<R> {
-    let mut queue: Vec<(usize, J)> = jobs.into_iter().enumerate().collect();
-    // Popped from the back: the costliest, and of equal costs the first.
-    queue.sort_by_key(|(i, j)| (cost(j), std::cmp::Reverse(*i)));
-    let n = queue.len();
-    let queue = Mutex::new(queue);
-    let done = Mutex::new(Vec::with_capacity(n));
-    std::thread::scope(|scope| {
-        for _ in 0..threads.clamp(1, n.max(1)) {
-            scope.spawn(|| {
-                loop {
-                    let next = queue.lock().unwrap_or_else(|e| e.into_inner()).pop();
-                    let Some((i, job)) = next else { break };
-                    let r = work(job);
-                    done.lock().unwrap_or_else(|e| e.into_inner()).push((i, r));
-                }
-            });
+    lead: impl FnOnce() -> (T, Vec<J>),
+) -> (T, Vec<R>) {
+    let queue = Queue {
+        state: Mutex::new(QueueState {
+            jobs: Vec::new(),
+            given: 0,
+            closed: false,
+        }),
+        more: Condvar::new(),
+    };
+    queue.push(jobs, &cost);
+    let done = Mutex::new(Vec::new());
+    let serve = || {
+        while let Some((i, job)) = queue.next() {
+            let r = work(job);
+            done.lock().unwrap_or_else(|e| e.into_inner()).push((i, r));
         }
+    };
+    let value = std::thread::scope(|scope| {
+        for _ in 1..threads.max(1) {
+            scope.spawn(serve);
+        }
+        // Closed however `lead` ends, so that no worker waits forever.
+        let closing = Closing(&queue);
+        let (value, later) = lead();
+        queue.push(later, &cost);
+        drop(closing);
+        serve();
+        value
     });
     let mut done = done.into_inner().unwrap_or_else(|e| e.into_inner());
     done.sort_by_key(|(i, _)| *i);
-    done.into_iter().map(|(_, r)| r).collect()
+    (value, done.into_iter().map(|(_, r)| r).collect())
 }
 
-/// Held from an epoch's reseed through its first forward pass. Burn draws
-/// a fresh module's parameters lazily, at that first pass, from the
-/// backend's one generator, which stages training side by side share; so
-/// no other stage may reseed it in between.
+/// The jobs of [`run_beside`] not started yet, in order of cost.
+struct Queue<J> {
+    state: Mutex<QueueState<J>>,
+    more: Condvar,
+}
+
+struct QueueState<J> {
+    /// Sorted by (cost, reversed index): popped from the back, the
+    /// costliest and of equal costs the first given.
+    jobs: Vec<(usize, J)>,
+    /// How many jobs were given so far: the next job's index.
+    given: usize,
+    /// No job will join.
+    closed: bool,
+}
+
+impl<J> Queue<J> {
+    fn state(&self) -> std::sync::MutexGuard<'_, QueueState<J>> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn push<C: Ord>(&self, jobs: Vec<J>, cost: impl Fn(&J) -> C) {
+        let mut state = self.state();
+        for job in jobs {
+            let i = state.given;
+            state.given += 1;
+            state.jobs.push((i, job));
+        }
+        state
+            .jobs
+            .sort_by_key(|(i, j)| (cost(j), std::cmp::Reverse(*i)));
+        self.more.notify_all();
+    }
+
+    /// The costliest job waiting, once there is one; none once the queue
+    /// is closed and empty.
+    fn next(&self) -> Option<(usize, J)> {
+        let mut state = self.state();
+        loop {
+            if let Some(job) = state.jobs.pop() {
+                return Some(job);
+            }
+            if state.closed {
+                return None;
+            }
+            state = self.more.wait(state).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+}
+
+/// Closes its queue when dropped, `lead` having returned or panicked.
+struct Closing<'q, J>(&'q Queue<J>);
+
+impl<J> Drop for Closing<'_, J> {
+    fn drop(&mut self) {
+        self.0.state().closed = true;
+        self.0.more.notify_all();
+    }
+}
+
+/// Runs `f` holding the backend's generator (see [`GENERATOR`]): for
+/// seeding it and building a module while other stages train.
+pub(crate) fn with_generator<T>(f: impl FnOnce() -> T) -> T {
+    let _held = GENERATOR.lock().unwrap_or_else(|e| e.into_inner());
+    f()
+}
+
+/// The backend's one generator, which stages training side by side share.
+/// Burn draws a fresh module's parameters lazily, at its first forward
+/// pass; so each epoch holds this from its reseed through its first pass,
+/// and a module is seeded and built under it ([`with_generator`]). R's
+/// noise, D_unsup's noise and B's scene dropout draw at every batch outside
+/// it, so a stage that draws them never trains beside another.
 static GENERATOR: Mutex<()> = Mutex::new(());
 
 /// One epoch of any stage: reseed from (seed, stage, epoch), shuffle the
@@ -245,10 +327,10 @@ pub(crate) fn fit_d(
 }
 
 /// One window of B's data: R's latent and D's hidden state per step, and
-/// the agents' tracks. Every B variant reads its part of the same window,
-/// so D runs once per window whatever the variants.
+/// the agents' tracks. Every B variant that reads R or D reads its part of
+/// the same window, so D runs once per window whatever the variants.
 pub(crate) struct BWindow {
-    /// `l_t`, `[len - 1][latent]` flattened.
+    /// `l_t`, `[len - 1][latent]` flattened; empty when no variant reads R or D.
     latent: Vec<f32>,
     /// `h_t`, `[len - 1][hidden]` flattened; empty when no variant reads it.
     hidden: Vec<f32>,
@@ -283,16 +365,26 @@ impl BWindow {
     }
 }
 
-/// Precomputes B's `windows` (of `d.seq_len + 1` frames): `l_t` from frozen
-/// R latents and, when `hidden`, `h_t` from D (run from a zero state at each
-/// window's start, as the authors do); the tracks in `space` (D always
+/// What of R and D a set of B's windows carries besides the tracks.
+#[derive(Clone, Copy)]
+pub(crate) enum Feed<'m> {
+    /// Nothing: the windows of Bs that read neither (B(s), B(s, c)).
+    Tracks,
+    /// R's latents `l_t`.
+    Latents,
+    /// `l_t` and the frozen D's hidden states `h_t` over them.
+    Hidden(&'m MdnRnn),
+}
+
+/// Precomputes B's `windows` (of `d.seq_len + 1` frames): as `feed` asks,
+/// `l_t` from frozen R latents and `h_t` from D (run from a zero state at
+/// each window's start, as the authors do); the tracks in `space` (D always
 /// reads normalised pixels); and, given `crop_at` (B's reference step), each
 /// agent's crop of that step's frame.
 pub(crate) fn b_windows(
     d: &DData,
     windows: &[Window],
-    frozen: &MdnRnn,
-    hidden: bool,
+    feed: Feed,
     crop_at: Option<usize>,
     space: Space,
     device: &Device,
@@ -313,14 +405,20 @@ pub(crate) fn b_windows(
     let t = d.seq_len;
     let mut out = Vec::with_capacity(windows.len());
     for chunk in windows.chunks(64) {
-        let (z, agents) = d_batch(chunk, d, t + 1, device);
-        let z_in = z.narrow(1, 0, t);
-        let h = if hidden {
-            host_floats(frozen.forward(z_in.clone(), agents, None).1)?
-        } else {
-            Vec::new()
+        let (l, h) = match feed {
+            Feed::Tracks => (Vec::new(), Vec::new()),
+            Feed::Latents | Feed::Hidden(_) => {
+                let (z, agents) = d_batch(chunk, d, t + 1, device);
+                let z_in = z.narrow(1, 0, t);
+                let h = match feed {
+                    Feed::Hidden(frozen) => {
+                        host_floats(frozen.forward(z_in.clone(), agents, None).1)?
+                    }
+                    _ => Vec::new(),
+                };
+                (host_floats(z_in)?, h)
+            }
         };
-        let l = host_floats(z_in)?;
         let (l_per, h_per) = (l.len() / chunk.len(), h.len() / chunk.len());
         for (i, w) in chunk.iter().enumerate() {
             let tracks = data::agent_tracks(positions[w.scene], w.start, t + 1);
@@ -618,9 +716,9 @@ mod tests {
     use rdb_models::AgentLstmConfig;
 
     #[test]
-    fn longest_first_starts_the_costliest_and_keeps_the_jobs_order() {
+    fn jobs_start_costliest_first_and_return_in_the_order_given() {
         let started = Mutex::new(Vec::new());
-        let out = run_longest_first(
+        let (lead, out) = run_beside(
             vec![(0, 1), (1, 3), (2, 2), (3, 3)],
             1,
             |&(_, cost)| cost,
@@ -628,12 +726,50 @@ mod tests {
                 started.lock().unwrap().push(job);
                 job * 10 + cost
             },
+            || ("lead", vec![(4, 5)]),
         );
-        assert_eq!(started.into_inner().unwrap(), vec![1, 3, 2, 0]);
-        assert_eq!(out, vec![1, 13, 22, 33]);
-        // Two at a time, every job runs once and the order still holds.
-        let out = run_longest_first((0..7).collect(), 2, |&j| j % 3, |j| j * j);
+        // One thread: the lead first, then every job by cost.
+        assert_eq!(lead, "lead");
+        assert_eq!(started.into_inner().unwrap(), vec![4, 1, 3, 2, 0]);
+        assert_eq!(out, vec![1, 13, 22, 33, 45]);
+    }
+
+    #[test]
+    fn a_second_thread_serves_the_jobs_while_the_lead_runs() {
+        use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
+        let ran = AtomicUsize::new(0);
+        let (seen, out) = run_beside(
+            (0..3).collect(),
+            2,
+            |&j| j,
+            |j| {
+                ran.fetch_add(1, SeqCst);
+                j * j
+            },
+            || {
+                let start = std::time::Instant::now();
+                while ran.load(SeqCst) < 3 && start.elapsed().as_secs() < 10 {
+                    std::thread::yield_now();
+                }
+                (ran.load(SeqCst), (3..7).collect())
+            },
+        );
+        assert_eq!(seen, 3, "the worker ran every first job during the lead");
         assert_eq!(out, (0..7).map(|j| j * j).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_lead_that_panics_lets_the_workers_go() {
+        let result = std::panic::catch_unwind(|| {
+            run_beside(
+                vec![1, 2],
+                2,
+                |&j| j,
+                |j| j,
+                || -> ((), Vec<i32>) { panic!("lead failed") },
+            )
+        });
+        assert!(result.is_err());
     }
 
     /// `windows` windows of `t + 1` steps, agent counts cycling 0 to 2, one
