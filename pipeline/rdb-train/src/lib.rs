@@ -653,8 +653,7 @@ impl<'a> FoldRun<'a> {
         };
         let backgrounds = self.backgrounds(&scenes);
         let frames = r_frames(&scenes, &backgrounds, config.r.foreground_weight);
-        let init = stages::with_generator(|| {
-            seed_init(&self.device, config.seed, Stage::R.name());
+        let init = stages::seeded(&self.device, config.seed, Stage::R.name(), || {
             r_config(config).init(&self.device)
         });
         let (r, report) = stages::fit_r(&self.run(&st, Stage::R), &config.r.optim, init, &frames)?;
@@ -877,9 +876,8 @@ impl<'a> FoldRun<'a> {
         } else {
             self.train_scenes()
         };
-        // B(s) may be training: see `stages::with_generator`.
-        let init = stages::with_generator(|| {
-            seed_init(&self.device, config.seed, Stage::D.name());
+        // B(s) may be training: see `stages::seeded`.
+        let init = stages::seeded(&self.device, config.seed, Stage::D.name(), || {
             d_config(config).init(&self.device)
         });
         let (d, report) = stages::fit_d(
@@ -998,8 +996,7 @@ impl<'a> FoldRun<'a> {
             let sets = Arc::clone(&sets[usize::from(plan.space == Space::Ground)]);
             let trained = sets.train.iter().filter(|w| w.has_agents()).count();
             plan.stage.batches = stages::batches(trained, config.b.optim.batch);
-            let init = stages::with_generator(|| {
-                seed_init(&self.device, config.seed, Stage::B.name());
+            let init = stages::seeded(&self.device, config.seed, Stage::B.name(), || {
                 b_config(config, plan.inputs).init(&self.device)
             });
             BJob {
@@ -1056,9 +1053,12 @@ impl<'a> FoldRun<'a> {
             .then(|| stages::BView::of(&config.b, space).reference);
         // D_unsup's noise for B's windows is drawn from the run's seed too.
         let suffix = space.stage_suffix();
-        stages::with_generator(|| {
-            seed_init(&self.plain, config.seed, &format!("b/windows{suffix}"))
-        });
+        stages::seeded(
+            &self.plain,
+            config.seed,
+            &format!("b/windows{suffix}"),
+            || (),
+        );
         let scenes = match space {
             Space::Image => self.train_scenes(),
             Space::Ground => &self.bench[..],

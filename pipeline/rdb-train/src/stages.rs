@@ -20,7 +20,7 @@ use crate::data::{self, SceneTables, Window};
 use crate::{Error, Result};
 use rdb_core::config::{BConfig, BInputs, OptimConfig};
 use rdb_core::{AgentFrame, BFrame, Space};
-use rdb_models::feed::epoch_seed;
+use rdb_models::feed::{epoch_seed, seed_init};
 use rdb_models::{frames_tensor, host_floats};
 
 fn shuffled(n: usize, seed: u64) -> Vec<usize> {
@@ -164,17 +164,19 @@ impl<J> Drop for Closing<'_, J> {
     }
 }
 
-/// Runs `f` holding the backend's generator (see [`GENERATOR`]): for
-/// seeding it and building a module while other stages train.
-pub(crate) fn with_generator<T>(f: impl FnOnce() -> T) -> T {
+/// Seeds the backend's generator for `stage`'s module ([`seed_init`]) and
+/// runs `build` holding it (see [`GENERATOR`]), so that no stage training
+/// beside this one reseeds it in between.
+pub(crate) fn seeded<T>(device: &Device, seed: u64, stage: &str, build: impl FnOnce() -> T) -> T {
     let _held = GENERATOR.lock().unwrap_or_else(|e| e.into_inner());
-    f()
+    seed_init(device, seed, stage);
+    build()
 }
 
 /// The backend's one generator, which stages training side by side share.
 /// Burn draws a fresh module's parameters lazily, at its first forward
 /// pass; so each epoch holds this from its reseed through its first pass,
-/// and a module is seeded and built under it ([`with_generator`]). R's
+/// and a module is seeded and built under it ([`seeded`]). R's
 /// noise, D_unsup's noise and B's scene dropout draw at every batch outside
 /// it, so a stage that draws them never trains beside another.
 static GENERATOR: Mutex<()> = Mutex::new(());
