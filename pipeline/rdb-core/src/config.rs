@@ -155,6 +155,13 @@ pub struct BConfig {
     /// training scenes' walking directions.
     #[serde(default)]
     pub rotate: bool,
+    /// Whether each training window is mirrored across each agent's
+    /// heading with probability one half, drawn afresh every epoch, so that
+    /// B cannot learn to drift to one side. Only the Bs in an agent's frame
+    /// (see `frame`, `ground_frame`) flip; the crop flips with the track,
+    /// `l_t` and `h_t` do not.
+    #[serde(default)]
+    pub flip: bool,
     /// The frame the paper protocol's Bs (normalised pixels) read and
     /// predict in: `scene` (the protocol's axes), `agent` (origin at the
     /// agent's last observed position, +x along its last heading; an agent
@@ -239,6 +246,7 @@ impl Default for TrainConfig {
                 rollout: 4,
                 rollout_weight: 1.0,
                 rotate: false,
+                flip: false,
                 frame: crate::BFrame::Scene,
                 ground_frame: crate::BFrame::Agent,
                 clip: 10.0,
@@ -457,6 +465,13 @@ impl BConfig {
             crate::Space::Image => self.frame,
             crate::Space::Ground => self.ground_frame,
         }
+    }
+
+    /// Whether the Bs of `space` train on mirrored windows: `flip` is set
+    /// and their frame is an agent's (the scene's axes have no heading to
+    /// mirror across).
+    pub fn flips_in(&self, space: crate::Space) -> bool {
+        self.flip && self.frame_in(space) != crate::BFrame::Scene
     }
 
     /// The settings of the B that reads `inputs`. B(s) has no scene

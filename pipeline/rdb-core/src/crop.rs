@@ -45,6 +45,26 @@ pub fn agent_crop(image: &[u8], background: &[u8], frame: &AgentFrame) -> Vec<f3
     out
 }
 
+/// `crop` (an [`agent_crop`]) as the same frame's mirror image across the
+/// agent's heading would sample it: sample `(i, j)` becomes `(i, -j)`.
+pub fn mirror_crop(crop: &[f32]) -> Vec<f32> {
+    let mut out = crop.to_vec();
+    for (channel, mirrored) in crop
+        .chunks(CROP_SIDE * CROP_SIDE)
+        .zip(out.chunks_mut(CROP_SIDE * CROP_SIDE))
+    {
+        for (row, into) in channel
+            .chunks(CROP_SIDE)
+            .zip(mirrored.chunks_mut(CROP_SIDE))
+        {
+            into.iter_mut()
+                .zip(row.iter().rev())
+                .for_each(|(o, &v)| *o = v);
+        }
+    }
+    out
+}
+
 /// The index of the pixel holding a point of normalised (row, col), if any.
 fn pixel(p: [f64; 2]) -> Option<usize> {
     let side = FRAME_SIDE as f64;
@@ -112,6 +132,19 @@ mod tests {
             assert_eq!(strongest(&crop), (CROP_SIDE - 1, CROP_SIDE / 2), "{red:?}");
             assert!(crop[CROP_SIDE * CROP_SIDE..].iter().any(|&v| v > 0.9));
         }
+    }
+
+    #[test]
+    fn a_mirrored_crop_is_the_crop_of_the_mirrored_frame() {
+        let bg = vec![128u8; FRAME_BYTES];
+        let image = frame_with_red(30, 36);
+        let f = agent([32.5 / 64.0, 32.5 / 64.0], [0.0, 1.0]);
+        let crop = agent_crop(&image, &bg, &f);
+        let (i, j) = strongest(&crop);
+        assert_ne!(j, CROP_SIDE / 2, "the red pixel lies to one side");
+        assert_eq!(mirror_crop(&crop), agent_crop(&image, &bg, &f.mirrored()));
+        assert_eq!(strongest(&mirror_crop(&crop)), (i, CROP_SIDE - 1 - j));
+        assert_eq!(mirror_crop(&mirror_crop(&crop)), crop);
     }
 
     #[test]

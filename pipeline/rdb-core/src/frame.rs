@@ -77,13 +77,15 @@ pub enum BFrame {
 }
 
 /// A similarity transform from a protocol's coordinates to B's: translate
-/// by `origin`, turn by minus `heading`, divide by `unit`.
+/// by `origin`, turn by minus `heading`, divide by `unit`, and, if
+/// `mirror`, reflect across the heading (local y to -y).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AgentFrame {
     origin: [f64; 2],
     cos: f64,
     sin: f64,
     unit: f64,
+    mirror: bool,
 }
 
 impl AgentFrame {
@@ -94,6 +96,16 @@ impl AgentFrame {
             cos: 1.0,
             sin: 0.0,
             unit: space.unit(),
+            mirror: false,
+        }
+    }
+
+    /// This frame reflected across the agent's heading: what lies to its
+    /// left reads as lying to its right (`b.flip`'s augmentation).
+    pub fn mirrored(self) -> Self {
+        Self {
+            mirror: !self.mirror,
+            ..self
         }
     }
 
@@ -166,21 +178,24 @@ impl AgentFrame {
             cos,
             sin,
             unit: space.unit(),
+            mirror: false,
         }
     }
 
     /// A protocol point in B's coordinates.
     pub fn to_local(&self, p: [f64; 2]) -> [f64; 2] {
         let (x, y) = (p[0] - self.origin[0], p[1] - self.origin[1]);
+        let across = (-self.sin * x + self.cos * y) / self.unit;
         [
             (self.cos * x + self.sin * y) / self.unit,
-            (-self.sin * x + self.cos * y) / self.unit,
+            if self.mirror { -across } else { across },
         ]
     }
 
     /// A point of B's coordinates back in the protocol's.
     pub fn to_world(&self, q: [f64; 2]) -> [f64; 2] {
-        let (x, y) = (q[0] * self.unit, q[1] * self.unit);
+        let across = if self.mirror { -q[1] } else { q[1] };
+        let (x, y) = (q[0] * self.unit, across * self.unit);
         [
             self.origin[0] + self.cos * x - self.sin * y,
             self.origin[1] + self.sin * x + self.cos * y,
@@ -190,6 +205,8 @@ impl AgentFrame {
     /// A Gaussian of B's coordinates (standard deviations and correlation)
     /// back in the protocol's: the covariance turns and scales with the frame.
     pub fn gaussian_to_world(&self, sigma: [f64; 2], rho: f64) -> ([f64; 2], f64) {
+        // A reflection across x negates the correlation before the turn.
+        let rho = if self.mirror { -rho } else { rho };
         let c = rho * sigma[0] * sigma[1];
         let s = [[sigma[0].powi(2), c], [c, sigma[1].powi(2)]];
         let r = [[self.cos, -self.sin], [self.sin, self.cos]];
@@ -231,6 +248,20 @@ mod tests {
         assert!(close(back, [-0.5 / 40.0, 0.0]), "{back:?}");
         for p in [[0.0, 0.0], [3.0, -2.0], [-7.5, 11.25]] {
             assert!(close(f.to_world(f.to_local(p)), p));
+        }
+    }
+
+    #[test]
+    fn a_mirrored_frame_swaps_left_and_right_and_round_trips() {
+        // Heading +x from the origin: +y lies to the agent's left.
+        let track = [Some([0.0, 0.0]), Some([1.0, 0.0])];
+        let f = AgentFrame::fit(Space::Ground, &track, 1);
+        let m = f.mirrored();
+        assert!(close(f.to_local([2.0, 1.0]), [1.0 / 40.0, 1.0 / 40.0]));
+        assert!(close(m.to_local([2.0, 1.0]), [1.0 / 40.0, -1.0 / 40.0]));
+        assert_eq!(m.mirrored(), f);
+        for p in [[0.0, 0.0], [3.0, -2.0], [-7.5, 11.25]] {
+            assert!(close(m.to_world(m.to_local(p)), p));
         }
     }
 
@@ -293,8 +324,9 @@ mod tests {
     fn a_turned_gaussian_covers_the_same_points() {
         let track = [Some([0.0, 0.0]), Some([0.3, -0.4])];
         let (sigma, rho) = ([0.01, 0.004], 0.3);
-        for frame in [BFrame::Agent, BFrame::AgentSpeed] {
-            let f = AgentFrame::of(frame, Space::Ground, &track, 1);
+        let frames = [BFrame::Agent, BFrame::AgentSpeed]
+            .map(|frame| AgentFrame::of(frame, Space::Ground, &track, 1));
+        for f in frames.into_iter().flat_map(|f| [f, f.mirrored()]) {
             let (ws, wr) = f.gaussian_to_world(sigma, rho);
             let mahalanobis = |d: [f64; 2], s: [f64; 2], r: f64| {
                 let (a, b) = (d[0] / s[0], d[1] / s[1]);

@@ -32,7 +32,7 @@ pub use agents::{AgentState, AgentStates};
 pub use atomic::{PARTIAL_PREFIX, publish_permissions, remove_partials, write_atomic};
 pub use color::agent_rgb;
 pub use config::{BInputs, DCondition, Task, TrainConfig};
-pub use crop::{CROP_FEATURES, CROP_HALF, CROP_SIDE, CROP_VERSION, agent_crop};
+pub use crop::{CROP_FEATURES, CROP_HALF, CROP_SIDE, CROP_VERSION, agent_crop, mirror_crop};
 pub use error::{Error, Result};
 pub use fold::{Contract, FoldError, FoldFile};
 pub use frame::{AgentFrame, BFrame, Space};

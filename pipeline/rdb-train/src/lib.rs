@@ -783,6 +783,12 @@ impl<'a> FoldRun<'a> {
             for (i, &inputs) in variants.iter().enumerate() {
                 let mut settings = serde_json::json!({ "b": config.b.for_inputs(inputs) });
                 unset_zero(&mut settings, "b", "validation");
+                // Keyed only where it flips, so that adding it retrained nothing.
+                if !config.b.flips_in(space)
+                    && let Some(b) = settings["b"].as_object_mut()
+                {
+                    b.remove("flip");
+                }
                 if inputs.crop {
                     settings["crop"] = serde_json::json!(rdb_core::CROP_VERSION);
                 }

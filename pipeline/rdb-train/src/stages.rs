@@ -351,17 +351,20 @@ impl BWindow {
     /// The scene vector agent `k` reads under `inputs`, `[t][scene]`
     /// flattened: the window's `l_t` and `h_t`, then the agent's crop, which
     /// is the same at every step (as when the report predicts, where the
-    /// last observed frame is the one there is).
-    fn scene(&self, inputs: BInputs, t: usize, k: usize) -> Vec<f32> {
+    /// last observed frame is the one there is), mirrored if `mirror`.
+    fn scene(&self, inputs: BInputs, t: usize, k: usize, mirror: bool) -> Vec<f32> {
         let parts = [(inputs.latent, &self.latent), (inputs.hidden, &self.hidden)];
-        let crop = inputs.crop.then(|| self.crops[k].as_slice());
+        let crop = inputs.crop.then(|| match mirror {
+            true => Cow::Owned(rdb_core::mirror_crop(&self.crops[k])),
+            false => Cow::Borrowed(self.crops[k].as_slice()),
+        });
         let mut out = Vec::new();
         for step in 0..t {
             for (_, part) in parts.iter().filter(|(used, _)| *used) {
                 let width = part.len() / t;
                 out.extend_from_slice(&part[step * width..(step + 1) * width]);
             }
-            out.extend_from_slice(crop.unwrap_or_default());
+            out.extend_from_slice(crop.as_deref().unwrap_or_default());
         }
         out
     }
@@ -498,14 +501,16 @@ impl BView {
         }
     }
 
-    /// `track` (absent where `present` is false) in B's coordinates.
-    fn local(&self, track: &[[f32; 2]], present: &[bool]) -> Vec<[f32; 2]> {
+    /// `track` (absent where `present` is false) in B's coordinates, in the
+    /// mirror image of the agent's frame if `mirror`.
+    fn local(&self, track: &[[f32; 2]], present: &[bool], mirror: bool) -> Vec<[f32; 2]> {
         let world: Vec<Option<[f64; 2]>> = track
             .iter()
             .zip(present)
             .map(|(p, &here)| here.then(|| [f64::from(p[0]), f64::from(p[1])]))
             .collect();
         let f = AgentFrame::of(self.frame, self.space, &world, self.reference);
+        let f = if mirror { f.mirrored() } else { f };
         world
             .iter()
             .map(|p| p.map_or([0.0; 2], |p| f.to_local(p).map(|v| v as f32)))
@@ -544,16 +549,14 @@ pub(crate) fn fit_b(
         if usable.is_empty() {
             return Err(Error::Data("no agents in the training windows".to_string()));
         }
-        let epoch_turns = config
-            .rotate
-            .then(|| turns(ctx.seed, ctx.stage.name, e, usable.len()));
+        let augments = Augment::epoch(ctx.seed, ctx.stage.name, config, view.space, e)
+            .take(usable.len())
+            .collect::<Vec<_>>();
         let (m, loss) = epoch(ctx, &config.optim, m, o, e, usable.len(), |m, chunk| {
             let batch: Vec<&BWindow> = chunk.iter().map(|&k| usable[k]).collect();
-            let angles = epoch_turns
-                .as_ref()
-                .map(|a| chunk.iter().map(|&k| a[k]).collect::<Vec<_>>());
+            let changes: Vec<Augment> = chunk.iter().map(|&k| augments[k]).collect();
             let (features, scene, next, mask) =
-                b_batch(&batch, angles.as_deref(), inputs, view, t, ctx.device);
+                b_batch(&batch, &changes, inputs, view, t, ctx.device);
             Ok(m.rollout_loss(features, scene, next, mask, rollout, weight))
         })?;
         let validation = (!validation.is_empty())
@@ -576,7 +579,7 @@ fn b_validation_loss(
     let (mut sum, mut count) = (0.0, 0.0);
     for chunk in windows.chunks(64) {
         let (features, scene, next, mask) =
-            b_batch(chunk, None, inputs, view, config.seq_len, device);
+            b_batch(chunk, &[], inputs, view, config.seq_len, device);
         let scored = f64::from(mask.clone().sum().into_scalar::<f32>());
         let loss = model.rollout_loss(
             features,
@@ -596,13 +599,38 @@ fn b_validation_loss(
     Ok(loss)
 }
 
-/// One angle per training window for `b.rotate`, uniform over the circle,
-/// from the run's seed, the stage and the epoch alone.
-fn turns(seed: u64, stage: &str, epoch: usize, windows: usize) -> Vec<f64> {
-    let mut rng = ChaCha8Rng::seed_from_u64(epoch_seed(seed, &format!("{stage}/rotate"), epoch));
-    (0..windows)
-        .map(|_| rng.random::<f64>() * std::f64::consts::TAU)
-        .collect()
+/// How one training window is changed for one epoch.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Augment {
+    /// `b.rotate`'s turn about the image's centre.
+    angle: Option<f64>,
+    /// `b.flip`'s mirror image across each agent's heading.
+    mirror: bool,
+}
+
+impl Augment {
+    /// The training windows' changes in `epoch`, one per window in order,
+    /// from the run's seed, the stage and the epoch alone; each setting
+    /// draws from a stream of its own, so that turning one on leaves the
+    /// other's draws as they were.
+    fn epoch(
+        seed: u64,
+        stage: &str,
+        config: &BConfig,
+        space: Space,
+        epoch: usize,
+    ) -> impl Iterator<Item = Self> {
+        let rng = |setting: &str| {
+            let key = format!("{stage}/{setting}");
+            ChaCha8Rng::seed_from_u64(epoch_seed(seed, &key, epoch))
+        };
+        let mut turns = config.rotate.then(|| rng("rotate"));
+        let mut flips = config.flips_in(space).then(|| rng("flip"));
+        std::iter::repeat_with(move || Self {
+            angle: (turns.as_mut()).map(|r| r.random::<f64>() * std::f64::consts::TAU),
+            mirror: flips.as_mut().is_some_and(|r| r.random::<bool>()),
+        })
+    }
 }
 
 /// `p` turned by `angle` about the image's centre (normalised pixels).
@@ -615,13 +643,13 @@ fn turned(p: [f32; 2], angle: f64) -> [f32; 2] {
     ]
 }
 
-/// B's inputs and targets over every agent of `windows`, each window's
-/// tracks turned by its angle of `angles` if given: features, scene vectors
+/// B's inputs and targets over every agent of `windows`, each window
+/// changed by its `augments` (none: as recorded): features, scene vectors
 /// as `inputs` choose (none for B(s)), scaled next displacements and the
 /// mask of the (agent, step) pairs scored, each `[agents, t, _]`.
 fn b_batch(
     windows: &[&BWindow],
-    angles: Option<&[f64]>,
+    augments: &[Augment],
     inputs: BInputs,
     view: BView,
     t: usize,
@@ -632,11 +660,12 @@ fn b_batch(
     for (i, w) in windows.iter().enumerate() {
         let agents = w.tracks.positions.iter().zip(&w.tracks.present);
         for (k, (p, present)) in agents.enumerate() {
-            let p: Cow<[[f32; 2]]> = match angles {
-                Some(a) => p.iter().map(|&q| turned(q, a[i])).collect(),
+            let change = augments.get(i).copied().unwrap_or_default();
+            let p: Cow<[[f32; 2]]> = match change.angle {
+                Some(a) => p.iter().map(|&q| turned(q, a)).collect(),
                 None => Cow::Borrowed(p),
             };
-            let p = view.local(&p, present);
+            let p = view.local(&p, present, change.mirror);
             for step in 0..t {
                 let previous = (step > 0 && present[step - 1]).then(|| p[step - 1]);
                 if present[step] {
@@ -653,7 +682,7 @@ fn b_batch(
                 mask.push(if scored { 1.0f32 } else { 0.0 });
             }
             // The window's l_t and h_t are every agent's; the crop is its own.
-            let agent_scene = w.scene(inputs, t, k);
+            let agent_scene = w.scene(inputs, t, k, change.mirror);
             width = agent_scene.len() / t;
             scene.extend_from_slice(&agent_scene);
             n += 1;
@@ -684,7 +713,7 @@ pub(crate) fn b_scores(
     let (mut nll, mut error, mut count) = (0.0, 0.0, 0.0);
     let (mut active, mut rows) = (0.0, 0.0);
     for chunk in usable.chunks(64) {
-        let (features, scene, next, mask) = b_batch(chunk, None, inputs, view, t, device);
+        let (features, scene, next, mask) = b_batch(chunk, &[], inputs, view, t, device);
         let scored = f64::from(mask.clone().sum().into_scalar::<f32>());
         let n = features.dims()[0] as f64;
         if let Some(a) = scene.clone().and_then(|s| model.scene_activity(s)) {
@@ -832,7 +861,7 @@ mod tests {
             .unwrap()
             .nll;
         let refs: Vec<&BWindow> = all.iter().filter(|w| w.has_agents()).collect();
-        let (features, scene, next, mask) = b_batch(&refs, None, all_inputs, SCENE, t, &device);
+        let (features, scene, next, mask) = b_batch(&refs, &[], all_inputs, SCENE, t, &device);
         let (g, _) = b.forward(features, scene, None);
         let whole = f64::from(b.loss(&g, next, mask).into_scalar::<f32>());
         assert!(
@@ -849,17 +878,17 @@ mod tests {
         let all = windows(6, 4, 2);
         let refs: Vec<&BWindow> = all.iter().filter(|w| w.has_agents()).collect();
         let inputs = BInputs::parse("s").unwrap();
-        let angles = turns(7, "b", 0, refs.len());
-        assert_eq!(angles, turns(7, "b", 0, refs.len()));
-        assert_ne!(angles, turns(7, "b", 1, refs.len()));
-        assert!(
-            angles
-                .iter()
-                .all(|a| (0.0..std::f64::consts::TAU).contains(a))
-        );
+        let angles = turns(0, refs.len());
+        assert_eq!(angles, turns(0, refs.len()));
+        assert_ne!(angles, turns(1, refs.len()));
+        assert!(angles.iter().all(|a| {
+            let a = a.angle.unwrap();
+            (0.0..std::f64::consts::TAU).contains(&a)
+        }));
+        assert!(angles.iter().all(|a| !a.mirror), "b.flip is off");
         let host = |x: Tensor<3>| host_floats(x).unwrap();
-        let (f0, _, n0, m0) = b_batch(&refs, None, inputs, SCENE, 4, &device);
-        let (f1, _, n1, m1) = b_batch(&refs, Some(&angles), inputs, SCENE, 4, &device);
+        let (f0, _, n0, m0) = b_batch(&refs, &[], inputs, SCENE, 4, &device);
+        let (f1, _, n1, m1) = b_batch(&refs, &angles, inputs, SCENE, 4, &device);
         assert_eq!(host(m0), host(m1));
         let lengths = |v: Vec<f32>| -> Vec<f32> { v.chunks(2).map(|d| d[0].hypot(d[1])).collect() };
         let (before, after) = (lengths(host(n0.clone())), lengths(host(n1.clone())));
@@ -872,6 +901,16 @@ mod tests {
         // Half a turn about the centre.
         let p = turned([0.2, 0.4], std::f64::consts::PI);
         assert!((p[0] - 0.8).abs() < 1e-6 && (p[1] - 0.6).abs() < 1e-6);
+    }
+
+    /// `b.rotate`'s turns of `windows` windows in `epoch`, at seed 7.
+    fn turns(epoch: usize, windows: usize) -> Vec<Augment> {
+        let config = BConfig {
+            rotate: true,
+            ..rdb_core::TrainConfig::default().b
+        };
+        let turns = Augment::epoch(7, "b", &config, Space::Image, epoch);
+        turns.take(windows).collect()
     }
 
     /// The protocol's own frame in normalised pixels: what B read before frames.
@@ -887,15 +926,15 @@ mod tests {
         let all = windows(6, 4, 2);
         let refs: Vec<&BWindow> = all.iter().filter(|w| w.has_agents()).collect();
         let inputs = BInputs::parse("s").unwrap();
-        let angles = turns(7, "b", 0, refs.len());
+        let angles = turns(0, refs.len());
         let agent = BView {
             frame: BFrame::Agent,
             reference: 2,
             ..SCENE
         };
         let host = |x: Tensor<3>| host_floats(x).unwrap();
-        let (f0, _, n0, _) = b_batch(&refs, None, inputs, agent, 4, &device);
-        let (f1, _, n1, _) = b_batch(&refs, Some(&angles), inputs, agent, 4, &device);
+        let (f0, _, n0, _) = b_batch(&refs, &[], inputs, agent, 4, &device);
+        let (f1, _, n1, _) = b_batch(&refs, &angles, inputs, agent, 4, &device);
         let same = |a: Vec<f32>, b: Vec<f32>| a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-3);
         assert!(same(host(f0.clone()), host(f1)));
         assert!(same(host(n0.clone()), host(n1)));
@@ -910,11 +949,70 @@ mod tests {
                 .iter()
                 .all(|p| p[0].abs() < 1e-6 && p[1].abs() < 1e-6)
         );
-        let (_, _, s0, _) = b_batch(&refs, None, inputs, SCENE, 4, &device);
+        let (_, _, s0, _) = b_batch(&refs, &[], inputs, SCENE, 4, &device);
         assert!(
             !same(host(n0), host(s0)),
             "the agent frame turns the targets"
         );
+    }
+
+    #[test]
+    fn a_flipped_window_mirrors_across_the_heading_only_in_an_agents_frame() {
+        let device = rdb_models::cpu_device();
+        let all = windows(6, 4, 2);
+        let refs: Vec<&BWindow> = all.iter().filter(|w| w.has_agents()).collect();
+        let inputs = BInputs::parse("s").unwrap();
+        let config = BConfig {
+            flip: true,
+            frame: BFrame::Agent,
+            ..rdb_core::TrainConfig::default().b
+        };
+        let flips = |space, epoch| -> Vec<Augment> {
+            let all = Augment::epoch(7, "b", &config, space, epoch);
+            all.take(refs.len()).collect()
+        };
+        assert_eq!(flips(Space::Image, 0), flips(Space::Image, 0));
+        assert_ne!(flips(Space::Image, 0), flips(Space::Image, 1));
+        assert!(flips(Space::Image, 0).iter().all(|a| a.angle.is_none()));
+        // The scene's axes have no heading: the benchmark's Bs, here in
+        // them, do not flip.
+        let scene_ground = BConfig {
+            ground_frame: BFrame::Scene,
+            ..config.clone()
+        };
+        assert!(!scene_ground.flips_in(Space::Ground) && config.flips_in(Space::Image));
+        let agent = BView {
+            frame: BFrame::Agent,
+            reference: 2,
+            ..SCENE
+        };
+        let every = vec![
+            Augment {
+                angle: None,
+                mirror: true
+            };
+            refs.len()
+        ];
+        let host = |x: Tensor<3>| host_floats(x).unwrap();
+        let (f0, _, n0, m0) = b_batch(&refs, &[], inputs, agent, 4, &device);
+        let (f1, _, n1, m1) = b_batch(&refs, &every, inputs, agent, 4, &device);
+        assert_eq!(host(m0), host(m1));
+        // Along the heading as before, across it negated: the same path's
+        // mirror image.
+        // (Features: position, then displacement, across at 1 and 3.)
+        let mirror = |v: Vec<f32>, width: usize, across: &[usize]| -> Vec<f32> {
+            let mut v = v;
+            for c in v.chunks_mut(width) {
+                across.iter().for_each(|&i| c[i] = -c[i]);
+            }
+            v
+        };
+        let (n0, n1) = (host(n0), host(n1));
+        assert!(n0.iter().any(|&v| v != 0.0) && n0 != n1);
+        let near = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-4);
+        assert!(near(&mirror(n0, 2, &[1]), &n1));
+        let f0 = mirror(host(f0), AGENT_FEATURES, &[1, 3]);
+        assert!(near(&f0, &host(f1)));
     }
 
     #[test]
@@ -929,6 +1027,7 @@ mod tests {
                 },
                 2,
                 k,
+                false,
             )
         };
         let (l, h) = (&w.latent, &w.hidden);
@@ -948,6 +1047,14 @@ mod tests {
             (h[0], 10.0, h[1])
         );
         assert_eq!(read(false, false, true, 0), vec![10.0; 2 * n]);
+        // A mirrored window's crop is mirrored; l_t and h_t stay.
+        let mut w = windows(2, 2, 2).remove(1);
+        w.crops[0] = (0..n).map(|v| v as f32).collect();
+        let inputs = BInputs::parse("s,h,c").unwrap();
+        let crop = rdb_core::mirror_crop(&w.crops[0]);
+        assert_ne!(crop, w.crops[0]);
+        let mirrored = w.scene(inputs, 2, 0, true);
+        assert_eq!(mirrored[..1 + n], [&[w.hidden[0]], &crop[..]].concat());
     }
 
     #[test]
