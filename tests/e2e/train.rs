@@ -191,6 +191,42 @@ fn plan(tables: &Path, checkpoints: &Path) -> Vec<(String, String, Vec<String>, 
         .collect()
 }
 
+/// Each B's planned inputs are the tables it reads: a B(s) the agents
+/// tables alone, in either space; a B that reads R and D the frames too.
+#[test]
+fn a_plan_lists_the_tables_each_b_reads() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let tables = &fixture().tables;
+    let inputs = |extra: &[&str]| -> Vec<(String, Vec<String>)> {
+        let out = ok(&train_args(tables, &ck, &[&["--plan"], extra].concat()));
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let units = v["units"].as_array().unwrap().iter();
+        units
+            .filter(|u| u["stage"].as_str().is_some_and(|s| s.starts_with('b')))
+            .map(|u| {
+                let read = u["inputs"].as_array().unwrap().iter();
+                let read = read.map(|p| p.as_str().unwrap().to_string()).collect();
+                (u["stage"].as_str().unwrap().to_string(), read)
+            })
+            .collect()
+    };
+    let slh = inputs(&[]);
+    let s = inputs(&["--set", "b.inputs=\"s\""]);
+    assert_eq!(s.len(), 2, "one B in each space: {s:?}");
+    for (stage, read) in &slh {
+        assert!(
+            read.iter().any(|p| p.ends_with(".frames.arrow")),
+            "{stage}: {read:?}"
+        );
+    }
+    for (stage, read) in &s {
+        let agents_only = read.iter().all(|p| p.ends_with(".agents.arrow"));
+        assert!(!read.is_empty() && agents_only, "{stage}: {read:?}");
+    }
+    assert!(!ck.exists(), "--plan writes nothing");
+}
+
 #[test]
 fn train_caches_retrains_downstream_and_repeats_its_weights() {
     let tmp = tempfile::tempdir().unwrap();

@@ -324,6 +324,12 @@ impl BInputs {
         self.latent || self.hidden
     }
 
+    /// Whether B's windows need the frame tables besides the agents (all
+    /// but B(s)): R and D read the frames, and so does the crop.
+    pub fn reads_frames(self) -> bool {
+        self.crop || self.reads_scene()
+    }
+
     /// Width of B's scene vector: l_t, h_t and the crop, those it reads.
     pub fn scene_width(self, latent: usize, hidden: usize) -> usize {
         usize::from(self.latent) * latent

@@ -294,7 +294,8 @@ pub fn plan_fold(fold: &str, config: &TrainConfig, paths: &TrainPaths) -> Result
             .collect()
     };
     let (train, test) = (run.train_scenes(), std::slice::from_ref(run.test()));
-    let train_both = [tables(train, "frames"), tables(train, "agents")].concat();
+    let train_agents = tables(train, "agents");
+    let train_both = [tables(train, "frames"), train_agents.clone()].concat();
     let mut units = Vec::new();
     let mut add = |st: &cache::Stage, inputs: Vec<PathBuf>| {
         units.push(Unit {
@@ -322,11 +323,14 @@ pub fn plan_fold(fold: &str, config: &TrainConfig, paths: &TrainPaths) -> Result
     }
     add(&d.stage, d_inputs);
     let bench = &run.bench[..];
-    let bench_both = [tables(bench, "frames"), tables(bench, "agents")].concat();
+    let bench_agents = tables(bench, "agents");
+    let bench_both = [tables(bench, "frames"), bench_agents.clone()].concat();
     for b in run.b_plans(&r.key, &d.stage.key)? {
-        let inputs = match b.space {
-            Space::Image => train_both.clone(),
-            Space::Ground => bench_both.clone(),
+        let inputs = match (b.space, b.inputs.reads_frames()) {
+            (Space::Image, true) => train_both.clone(),
+            (Space::Image, false) => train_agents.clone(),
+            (Space::Ground, true) => bench_both.clone(),
+            (Space::Ground, false) => bench_agents.clone(),
         };
         add(&b.stage, inputs);
     }
@@ -792,13 +796,16 @@ impl<'a> FoldRun<'a> {
                 if inputs.crop {
                     settings["crop"] = serde_json::json!(rdb_core::CROP_VERSION);
                 }
-                let frames = inputs.crop || inputs.reads_scene();
                 let tables = match space {
                     Space::Image if inputs.crop => &image_frames,
                     Space::Image => &image,
                     Space::Ground => {
                         settings["space"] = serde_json::json!(space);
-                        if frames { &ground } else { &ground_agents }
+                        if inputs.reads_frames() {
+                            &ground
+                        } else {
+                            &ground_agents
+                        }
                     }
                 };
                 // B(s) and B(s, c) read neither R nor D, so they need
