@@ -75,6 +75,39 @@ pub struct OptimConfig {
     pub batch: usize,
     /// Adam's learning rate.
     pub lr: f64,
+    /// How the learning rate moves over the stage's batches: `constant`, or
+    /// `cosine` (from `lr` down to zero along half a cosine).
+    #[serde(default)]
+    pub schedule: LrSchedule,
+}
+
+/// How a stage's learning rate moves over its batches.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum LrSchedule {
+    /// `lr` at every batch.
+    #[default]
+    Constant,
+    /// From `lr` at the first batch down to zero after the last, along half
+    /// a cosine, so that the weights kept are not those of one step at the
+    /// full rate.
+    Cosine,
+}
+
+impl LrSchedule {
+    /// The rate of batch `step` of the stage's `steps` (every epoch's),
+    /// counted from 0, for the base rate `lr`.
+    pub fn rate(self, lr: f64, step: usize, steps: usize) -> f64 {
+        match self {
+            Self::Constant => lr,
+            Self::Cosine => {
+                let done = step as f64 / steps.max(1) as f64;
+                lr * 0.5 * (1.0 + (std::f64::consts::PI * done).cos())
+            }
+        }
+    }
 }
 
 /// R's settings.
@@ -210,12 +243,14 @@ impl Default for TrainConfig {
                     epochs: 4,
                     batch: 32,
                     lr: 1e-3,
+                    schedule: LrSchedule::Constant,
                 },
             },
             adapt: OptimConfig {
                 epochs: 2,
                 batch: 32,
                 lr: 5e-4,
+                schedule: LrSchedule::Constant,
             },
             d: DConfig {
                 hidden: 768,
@@ -227,12 +262,14 @@ impl Default for TrainConfig {
                     epochs: 6,
                     batch: 32,
                     lr: 1e-3,
+                    schedule: LrSchedule::Constant,
                 },
             },
             d_adapt: OptimConfig {
                 epochs: 0,
                 batch: 32,
                 lr: 5e-4,
+                schedule: LrSchedule::Constant,
             },
             d_test_frames: false,
             b: BConfig {
@@ -254,6 +291,7 @@ impl Default for TrainConfig {
                     epochs: 6,
                     batch: 16,
                     lr: 3e-3,
+                    schedule: LrSchedule::Constant,
                 },
                 seq_len: BConfig::paper_seq_len(),
                 validation: 0.0,
@@ -830,6 +868,20 @@ mod tests {
         );
         let full = c.b.for_inputs(BInputs::parse("s,l").unwrap());
         assert!(full.scene_norm && full.scene_dropout == 0.5 && full.inputs.label() == "s,l");
+    }
+
+    #[test]
+    fn a_cosine_schedule_falls_from_the_rate_to_zero() {
+        let lr = 0.01;
+        assert_eq!(LrSchedule::Constant.rate(lr, 7, 10), lr);
+        let cosine = |step| LrSchedule::Cosine.rate(lr, step, 10);
+        assert_eq!(cosine(0), lr);
+        assert!((cosine(5) - lr / 2.0).abs() < 1e-12);
+        assert!(cosine(9) > 0.0 && cosine(9) < 0.03 * lr);
+        assert!((1..10).all(|s| cosine(s) < cosine(s - 1)));
+        let c = TrainConfig::load(Task::Crowd, None, &["b.schedule=\"cosine\"".into()]).unwrap();
+        assert_eq!(c.b.optim.schedule, LrSchedule::Cosine);
+        assert_eq!(c.d.optim.schedule, LrSchedule::Constant);
     }
 
     #[test]

@@ -139,10 +139,21 @@ impl Stage {
     fn key<'a>(
         self,
         seed: u64,
-        settings: serde_json::Value,
+        mut settings: serde_json::Value,
         upstream: &[&'a str],
         tables: &[&'a str],
     ) -> cache::StageKey<'a> {
+        // A constant learning rate, every stage's before schedules, keeps
+        // the keys, and so the checkpoints, of the runs before them.
+        let sections = settings
+            .as_object_mut()
+            .into_iter()
+            .flat_map(|s| s.values_mut());
+        for section in sections.filter_map(serde_json::Value::as_object_mut) {
+            if section.get("schedule").and_then(serde_json::Value::as_str) == Some("constant") {
+                section.remove("schedule");
+            }
+        }
         cache::StageKey {
             format: cache::KEY_FORMAT,
             stage: self.name(),
@@ -1381,6 +1392,22 @@ mod tests {
         assert_eq!(off["r"]["latent"], 96);
         config.r.foreground_weight = 10.0;
         assert_eq!(key(&config)["r"]["foreground_weight"], 10.0);
+    }
+
+    #[test]
+    fn a_constant_schedule_stays_out_of_every_sections_key() {
+        let mut config = TrainConfig::default();
+        let key = |config: &TrainConfig| {
+            let settings = serde_json::json!({ "b": config.b, "seq_len": config.seq_len });
+            Stage::B.key(1, settings, &[], &[])
+        };
+        let constant = key(&config);
+        assert!(constant.settings["b"].get("schedule").is_none());
+        assert_eq!(constant.settings["b"]["lr"], 3e-3);
+        config.b.optim.schedule = rdb_core::config::LrSchedule::Cosine;
+        let cosine = key(&config);
+        assert_eq!(cosine.settings["b"]["schedule"], "cosine");
+        assert_ne!(cosine.hash(), constant.hash());
     }
 
     #[test]

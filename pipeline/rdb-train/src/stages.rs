@@ -196,6 +196,7 @@ fn epoch<M: Module>(
     let mut generator = Some(GENERATOR.lock().unwrap_or_else(|e| e.into_inner()));
     ctx.device.seed(s);
     let mut sum = 0.0;
+    let per_epoch = batches(n, optim.batch);
     for (b, chunk) in shuffled(n, s).chunks(optim.batch.max(1)).enumerate() {
         let l = loss(&m, chunk)?;
         // Every parameter exists now.
@@ -204,9 +205,10 @@ fn epoch<M: Module>(
         sum += v;
         ctx.stage.reporter.batch_done(ctx.stage.name, e, v);
         let grads = GradientsParams::from_grads(l.backward(), &m);
-        m = o.step(optim.lr, m, grads);
+        let lr = (optim.schedule).rate(optim.lr, e * per_epoch + b, optim.epochs * per_epoch);
+        m = o.step(lr, m, grads);
     }
-    Ok((m, (sum / batches(n, optim.batch) as f64).into()))
+    Ok((m, (sum / per_epoch as f64).into()))
 }
 
 /// R's training frames, each with its scene's background when the
