@@ -63,6 +63,13 @@ pub struct EvalConfig {
     /// rollout's error D's imagined frames cause.
     #[serde(default)]
     pub future_frames: bool,
+    /// Whether each B in an agent's frame predicts twice, on the agent's
+    /// track and on its mirror image across its heading, and the two are
+    /// averaged (the single predictions' midpoint, half the samples of
+    /// each), so that the prediction drifts to neither side of a straight
+    /// walk. The Bs in the scene's axes predict once.
+    #[serde(default)]
+    pub mirror: bool,
 }
 
 /// Epochs, batch and learning rate of a stage.
@@ -303,6 +310,7 @@ impl Default for TrainConfig {
                 temperature_sweep: vec![0.01, 0.1, 0.21, 0.5, 1.0],
                 sweep_stride: 4,
                 future_frames: false,
+                mirror: false,
             },
         }
     }

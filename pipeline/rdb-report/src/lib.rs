@@ -216,6 +216,7 @@ fn forecasts(
                 samples: config.eval.samples,
                 temperature,
                 future_frames: config.eval.future_frames,
+                mirror: config.eval.mirror,
                 coords,
                 crops: background.as_deref().map(|background| CropSource {
                     images: &scene.images,

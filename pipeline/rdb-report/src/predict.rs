@@ -37,6 +37,9 @@ pub(crate) struct Predictor<'a> {
     pub(crate) temperature: f64,
     /// D steps on the true future frames' latents (`eval.future_frames`).
     pub(crate) future_frames: bool,
+    /// Averages each forecast with the mirror image's (`eval.mirror`), for
+    /// a B in an agent's frame.
+    pub(crate) mirror: bool,
     /// Where B's positions live and the frame it reads them in.
     pub(crate) coords: BCoords<'a>,
     /// The frames a B that reads the crop takes it from; `None` for the others.
@@ -235,6 +238,26 @@ impl Predictor<'_> {
         windows: &[&Window],
         seeds: &[u64],
     ) -> Result<Vec<Vec<Forecast>>> {
+        let plain = self.roll(tracks, windows, seeds, false)?;
+        if !self.mirror || self.coords.frame == BFrame::Scene {
+            return Ok(plain);
+        }
+        let mirrored = self.roll(tracks, windows, seeds, true)?;
+        let pairs = plain.into_iter().zip(mirrored);
+        Ok(pairs
+            .map(|(a, b)| a.into_iter().zip(b).map(|(a, b)| halves(a, b)).collect())
+            .collect())
+    }
+
+    /// [`Self::predict`] once, in each agent's frame or (`mirror`) in its
+    /// mirror image across the agent's heading.
+    fn roll(
+        &self,
+        tracks: &Tracks,
+        windows: &[&Window],
+        seeds: &[u64],
+        mirror: bool,
+    ) -> Result<Vec<Vec<Forecast>>> {
         let Some(first) = windows.first() else {
             return Ok(Vec::new());
         };
@@ -250,7 +273,7 @@ impl Predictor<'_> {
             None
         };
         let warm_scene = d.as_mut().and_then(|d| d.scene.take());
-        let mut b = self.warm_up_b(windows, obs, warm_scene, &layout)?;
+        let mut b = self.warm_up_b(windows, obs, warm_scene, &layout, mirror)?;
         let rows = layout.rows();
         let rollout_rows = self.ints(&layout.rollout_of_row);
         let mut paths = vec![Vec::with_capacity(first.steps); rows];
@@ -340,14 +363,15 @@ impl Predictor<'_> {
     }
 
     /// B's warm-up on the observed steps (zeros where absent, as in
-    /// training) in each agent's frame, once per window's agents; then a
-    /// copy per rollout.
+    /// training) in each agent's frame (its mirror image if `mirror`), once
+    /// per window's agents; then a copy per rollout.
     fn warm_up_b(
         &self,
         windows: &[&Window],
         obs: usize,
         warm_scene: Option<Tensor<3>>,
         layout: &Layout,
+        mirror: bool,
     ) -> Result<BState> {
         let warm_rows = layout.warm_start[windows.len()];
         let mut feats = Vec::with_capacity(warm_rows * obs * AGENT_FEATURES);
@@ -358,9 +382,10 @@ impl Predictor<'_> {
         for win in windows {
             for a in &win.agents {
                 if self.inputs.crop {
-                    crops.extend(self.crop(win.start + obs - 1, &a.observed)?);
+                    crops.extend(self.crop(win.start + obs - 1, &a.observed, mirror)?);
                 }
                 let frame = AgentFrame::of(self.coords.frame, space, &a.observed, obs - 1);
+                let frame = if mirror { frame.mirrored() } else { frame };
                 let local: Vec<Option<[f64; 2]>> = a
                     .observed
                     .iter()
@@ -492,8 +517,9 @@ impl Predictor<'_> {
     }
 
     /// The crop of frame `frame` around an agent whose observed positions
-    /// (B's space) are `observed`, in its frame over normalised pixels.
-    fn crop(&self, frame: usize, observed: &[Option<[f64; 2]>]) -> Result<Vec<f32>> {
+    /// (B's space) are `observed`, in its frame over normalised pixels (its
+    /// mirror image if `mirror`).
+    fn crop(&self, frame: usize, observed: &[Option<[f64; 2]>], mirror: bool) -> Result<Vec<f32>> {
         let src = self.crops.ok_or_else(|| {
             Error::Model("a B that reads the crop, predicting without the scene's frames".into())
         })?;
@@ -508,6 +534,7 @@ impl Predictor<'_> {
             .map(|p| p.map(|p| self.coords.in_image(p)))
             .collect();
         let at = AgentFrame::fit(Space::Image, &track, observed.len() - 1);
+        let at = if mirror { at.mirrored() } else { at };
         Ok(rdb_core::agent_crop(image, src.background, &at))
     }
 }
@@ -635,6 +662,26 @@ impl Layout {
     }
 }
 
+/// The forecast of two rollouts of one agent, each B's mirror image of the
+/// other's: the midpoint of their single predictions, and their samples
+/// taken in turn (the first is `a`'s first), as many as each has.
+fn halves(a: Forecast, b: Forecast) -> Forecast {
+    let mean: Vec<[f64; 2]> = (a.mean.iter().zip(&b.mean))
+        .map(|(p, q)| [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0])
+        .collect();
+    let n = a.samples.len();
+    let samples: Vec<Vec<[f64; 2]>> = (a.samples.into_iter().zip(b.samples))
+        .flat_map(|(p, q)| [p, q])
+        .take(n)
+        .collect();
+    let gaussians = spread_about(&mean, &samples);
+    Forecast {
+        samples,
+        mean,
+        gaussians,
+    }
+}
+
 /// The Gaussian at each step centred on `mean` with the samples' second
 /// moments about it. B's own per-step Gaussians, added up along the greedy
 /// path, were far too narrow (a third of the truth inside 2 sigma): they
@@ -756,6 +803,7 @@ mod tests {
                 samples: 3,
                 temperature: 0.21,
                 future_frames,
+                mirror: false,
                 coords: BCoords::IMAGE,
                 crops: None,
                 device: &device,
@@ -774,6 +822,54 @@ mod tests {
         let (_, late) = walkers(5);
         let err = predict(&d1, true, &late).unwrap_err().to_string();
         assert!(err.contains("no frame 10"), "{err}");
+    }
+
+    #[test]
+    fn a_mirrored_average_drifts_to_neither_side_of_a_straight_walk() {
+        let device = rdb_models::cpu_device();
+        let d = MdnRnnConfig::new()
+            .with_latent(4)
+            .with_hidden(8)
+            .with_max_agents(3)
+            .with_agent_embedding(6)
+            .init(&device);
+        let b = AgentLstmConfig::new(0).with_hidden(8).init(&device);
+        let latents = vec![vec![0.0; 4]; 10];
+        // Each walker walks straight along the rows, at column 0.3 or 0.4.
+        let (tracks, window) = walkers(2);
+        let predict = |frame, mirror| {
+            let p = Predictor {
+                d: &d,
+                b: &b,
+                inputs: BInputs::parse("s").unwrap(),
+                latents: &latents,
+                max_agents: 3,
+                d_noise: false,
+                samples: 4,
+                temperature: 0.21,
+                future_frames: false,
+                mirror,
+                coords: BCoords {
+                    frame,
+                    ground: None,
+                },
+                crops: None,
+                device: &device,
+            };
+            p.predict(&tracks, &[&window], &[7]).unwrap().remove(0)
+        };
+        let sideways = |f: &[Forecast]| -> f64 {
+            (f.iter().zip([0.3, 0.4]))
+                .flat_map(|(a, col)| a.mean.iter().map(move |p| (p[1] - col).abs()))
+                .fold(0.0, f64::max)
+        };
+        let (plain, averaged) = (predict(BFrame::Agent, false), predict(BFrame::Agent, true));
+        assert!(sideways(&plain) > 1e-4, "an untrained B drifts");
+        assert!(sideways(&averaged) < 1e-6, "{}", sideways(&averaged));
+        assert_eq!(averaged[0].samples.len(), 4);
+        assert_eq!(averaged[0].samples[0], plain[0].samples[0]);
+        // In the scene's axes there is no heading to mirror across.
+        assert_eq!(predict(BFrame::Scene, true), predict(BFrame::Scene, false));
     }
 
     #[test]

@@ -410,6 +410,7 @@ pub fn transfer(
             samples,
             temperature: config.eval.temperature,
             future_frames: config.eval.future_frames,
+            mirror: config.eval.mirror,
             coords: crate::predict::BCoords {
                 frame: plan.frame,
                 ground: None,
