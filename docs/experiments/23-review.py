@@ -2,9 +2,12 @@
 and `review/<fold>.mcap`, as `rdb report` writes them).
 
 usage:
-    python3 23-review.py bias FOLD RUN_DIR...      where each model's 12-step
-        error in metres lies: along the agent's last observed heading or
-        across it, and how far its final point drifts to one side
+    python3 23-review.py bias FOLD RUN_DIR...      where each model's error
+        in metres at the 12th step lies: along the agent's last observed
+        heading (its bias: + too far) or across it, and the mean signed
+        offset across it (+ to the heading's left in the world's x-y axes),
+        over the agents whose last observed step gives a heading (the ADE
+        column is theirs, so not metrics.json's)
     python3 23-review.py ensemble FOLD RUN_DIR...  the ADE / FDE of each run,
         and of the mean of every run's single prediction (an ensemble)
 
@@ -85,7 +88,7 @@ def ensemble(fold: str, runs: list[Path]) -> None:
 
 
 def bias(fold: str, runs: list[Path]) -> None:
-    print("| run | model | ADE | along bias | along error | across error | drift to the left |")
+    print("| run | model | ADE | along: bias | along: error | across: error | across: mean offset (truth) |")
     print("|---|---|---|---|---|---|---|")
     for r in runs:
         per_model = predictions(r / "review" / f"{fold}_bench.mcap")
