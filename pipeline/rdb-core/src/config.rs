@@ -523,7 +523,7 @@ impl BConfig {
     /// and their frame is an agent's (the scene's axes have no heading to
     /// mirror across).
     pub fn flips_in(&self, space: crate::Space) -> bool {
-        self.flip && self.frame_in(space) != crate::BFrame::Scene
+        self.flip && self.frame_in(space).has_heading()
     }
 
     /// The settings of the B that reads `inputs`. B(s) has no scene

@@ -76,6 +76,14 @@ pub enum BFrame {
     AgentSpeed,
 }
 
+impl BFrame {
+    /// Whether the frame turns with the agent's heading, and so has a left
+    /// and a right to mirror across (the scene's axes have neither).
+    pub fn has_heading(self) -> bool {
+        self != Self::Scene
+    }
+}
+
 /// A similarity transform from a protocol's coordinates to B's: translate
 /// by `origin`, turn by minus `heading`, divide by `unit`, and, if
 /// `mirror`, reflect across the heading (local y to -y).
@@ -107,6 +115,11 @@ impl AgentFrame {
             mirror: !self.mirror,
             ..self
         }
+    }
+
+    /// [`Self::mirrored`] if `mirror`, else this frame.
+    pub fn mirrored_if(self, mirror: bool) -> Self {
+        if mirror { self.mirrored() } else { self }
     }
 
     /// The frame of `frame` for a track whose last observed step is
@@ -260,6 +273,7 @@ mod tests {
         assert!(close(f.to_local([2.0, 1.0]), [1.0 / 40.0, 1.0 / 40.0]));
         assert!(close(m.to_local([2.0, 1.0]), [1.0 / 40.0, -1.0 / 40.0]));
         assert_eq!(m.mirrored(), f);
+        assert_eq!((f.mirrored_if(true), f.mirrored_if(false)), (m, f));
         for p in [[0.0, 0.0], [3.0, -2.0], [-7.5, 11.25]] {
             assert!(close(m.to_world(m.to_local(p)), p));
         }

@@ -239,7 +239,7 @@ impl Predictor<'_> {
         seeds: &[u64],
     ) -> Result<Vec<Vec<Forecast>>> {
         let plain = self.roll(tracks, windows, seeds, false)?;
-        if !self.mirror || self.coords.frame == BFrame::Scene {
+        if !self.mirror || !self.coords.frame.has_heading() {
             return Ok(plain);
         }
         let mirrored = self.roll(tracks, windows, seeds, true)?;
@@ -384,8 +384,8 @@ impl Predictor<'_> {
                 if self.inputs.crop {
                     crops.extend(self.crop(win.start + obs - 1, &a.observed, mirror)?);
                 }
-                let frame = AgentFrame::of(self.coords.frame, space, &a.observed, obs - 1);
-                let frame = if mirror { frame.mirrored() } else { frame };
+                let frame = AgentFrame::of(self.coords.frame, space, &a.observed, obs - 1)
+                    .mirrored_if(mirror);
                 let local: Vec<Option<[f64; 2]>> = a
                     .observed
                     .iter()
@@ -533,8 +533,7 @@ impl Predictor<'_> {
             .iter()
             .map(|p| p.map(|p| self.coords.in_image(p)))
             .collect();
-        let at = AgentFrame::fit(Space::Image, &track, observed.len() - 1);
-        let at = if mirror { at.mirrored() } else { at };
+        let at = AgentFrame::fit(Space::Image, &track, observed.len() - 1).mirrored_if(mirror);
         Ok(rdb_core::agent_crop(image, src.background, &at))
     }
 }

@@ -143,16 +143,13 @@ impl Stage {
         upstream: &[&'a str],
         tables: &[&'a str],
     ) -> cache::StageKey<'a> {
-        // A constant learning rate, every stage's before schedules, keeps
-        // the keys, and so the checkpoints, of the runs before them.
-        let sections = settings
+        for section in settings
             .as_object_mut()
             .into_iter()
-            .flat_map(|s| s.values_mut());
-        for section in sections.filter_map(serde_json::Value::as_object_mut) {
-            if section.get("schedule").and_then(serde_json::Value::as_str) == Some("constant") {
-                section.remove("schedule");
-            }
+            .flat_map(|s| s.values_mut())
+            .filter_map(serde_json::Value::as_object_mut)
+        {
+            section.retain(|name, value| !is_off(name, value));
         }
         cache::StageKey {
             format: cache::KEY_FORMAT,
@@ -650,8 +647,7 @@ impl<'a> FoldRun<'a> {
         let train = self.train_scenes();
         let frames: usize = train.iter().map(|s| s.images.len()).sum();
         let hashes: Vec<&str> = train.iter().map(|s| s.frames_sha256.as_str()).collect();
-        let mut settings = serde_json::json!({ "r": config.r });
-        unset_zero(&mut settings, "r", "foreground_weight");
+        let settings = serde_json::json!({ "r": config.r });
         let key = Stage::R.key(config.seed, settings, &[], &hashes);
         let batches = stages::batches(frames, config.r.optim.batch);
         self.stage(Stage::R.name(), &key, config.r.optim.epochs, batches)
@@ -796,14 +792,10 @@ impl<'a> FoldRun<'a> {
         let mut plans = Vec::new();
         for &space in spaces {
             for (i, &inputs) in variants.iter().enumerate() {
-                let mut settings = serde_json::json!({ "b": config.b.for_inputs(inputs) });
-                unset_zero(&mut settings, "b", "validation");
-                // Keyed only where it flips, so that adding it retrained nothing.
-                if !config.b.flips_in(space)
-                    && let Some(b) = settings["b"].as_object_mut()
-                {
-                    b.remove("flip");
-                }
+                let mut b = config.b.for_inputs(inputs);
+                // Keyed as it takes effect: off where the frame has no heading.
+                b.flip = config.b.flips_in(space);
+                let mut settings = serde_json::json!({ "b": b });
                 if inputs.crop {
                     settings["crop"] = serde_json::json!(rdb_core::CROP_VERSION);
                 }
@@ -1219,13 +1211,15 @@ fn r_frames<'s>(
     }
 }
 
-/// `settings[section][key]` left out where it is 0: a setting added at 0
-/// (off) keeps the keys, and so the checkpoints, of the runs before it.
-fn unset_zero(settings: &mut serde_json::Value, section: &str, key: &str) {
-    if let Some(s) = settings[section].as_object_mut()
-        && s.get(key).and_then(serde_json::Value::as_f64) == Some(0.0)
-    {
-        s.remove(key);
+/// Whether a stage setting named `name` holds the value that turns it off.
+/// Each was added after checkpoints had been cached without it, so at that
+/// value it stays out of the key and those checkpoints stay valid.
+fn is_off(name: &str, value: &serde_json::Value) -> bool {
+    match name {
+        "foreground_weight" | "validation" => value.as_f64() == Some(0.0),
+        "flip" => value.as_bool() == Some(false),
+        "schedule" => value.as_str() == Some("constant"),
+        _ => false,
     }
 }
 
@@ -1380,34 +1374,36 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_setting_added_at_zero_stays_out_of_the_key_and_counts_once_set() {
+    fn settings_at_their_off_value_stay_out_of_the_key_and_count_once_set() {
         let mut config = TrainConfig::default();
         let key = |config: &TrainConfig| {
-            let mut settings = serde_json::json!({ "r": config.r });
-            unset_zero(&mut settings, "r", "foreground_weight");
-            settings
-        };
-        let off = key(&config);
-        assert!(off["r"].get("foreground_weight").is_none(), "{off}");
-        assert_eq!(off["r"]["latent"], 96);
-        config.r.foreground_weight = 10.0;
-        assert_eq!(key(&config)["r"]["foreground_weight"], 10.0);
-    }
-
-    #[test]
-    fn a_constant_schedule_stays_out_of_every_sections_key() {
-        let mut config = TrainConfig::default();
-        let key = |config: &TrainConfig| {
-            let settings = serde_json::json!({ "b": config.b, "seq_len": config.seq_len });
+            let settings =
+                serde_json::json!({ "r": config.r, "b": config.b, "adapt": config.adapt });
             Stage::B.key(1, settings, &[], &[])
         };
-        let constant = key(&config);
-        assert!(constant.settings["b"].get("schedule").is_none());
-        assert_eq!(constant.settings["b"]["lr"], 3e-3);
-        config.b.optim.schedule = rdb_core::config::LrSchedule::Cosine;
-        let cosine = key(&config);
-        assert_eq!(cosine.settings["b"]["schedule"], "cosine");
-        assert_ne!(cosine.hash(), constant.hash());
+        let off = key(&config);
+        let (r, b) = (&off.settings["r"], &off.settings["b"]);
+        for (section, name) in [(r, "foreground_weight"), (b, "validation"), (b, "flip")] {
+            assert!(section.get(name).is_none(), "{name} in {section}");
+        }
+        for section in ["r", "b", "adapt"] {
+            assert!(off.settings[section].get("schedule").is_none(), "{section}");
+        }
+        assert_eq!(
+            (r["latent"].as_u64(), b["lr"].as_f64()),
+            (Some(96), Some(3e-3))
+        );
+
+        config.r.foreground_weight = 10.0;
+        config.b.validation = 0.1;
+        config.b.flip = true;
+        config.adapt.schedule = rdb_core::config::LrSchedule::Cosine;
+        let on = key(&config);
+        assert_eq!(on.settings["r"]["foreground_weight"], 10.0);
+        assert_eq!(on.settings["b"]["validation"], 0.1);
+        assert_eq!(on.settings["b"]["flip"], true);
+        assert_eq!(on.settings["adapt"]["schedule"], "cosine");
+        assert_ne!(on.hash(), off.hash());
     }
 
     #[test]

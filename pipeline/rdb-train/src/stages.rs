@@ -2,6 +2,7 @@
 //! losses are custom: MMD, mixture and bivariate negative log-likelihoods).
 
 use std::borrow::Cow;
+use std::f64::consts::TAU;
 use std::sync::{Condvar, Mutex};
 
 use burn::module::Module;
@@ -205,7 +206,10 @@ fn epoch<M: Module>(
         sum += v;
         ctx.stage.reporter.batch_done(ctx.stage.name, e, v);
         let grads = GradientsParams::from_grads(l.backward(), &m);
-        let lr = (optim.schedule).rate(optim.lr, e * per_epoch + b, optim.epochs * per_epoch);
+        let step = e * per_epoch + b;
+        let lr = optim
+            .schedule
+            .rate(optim.lr, step, optim.epochs * per_epoch);
         m = o.step(lr, m, grads);
     }
     Ok((m, (sum / per_epoch as f64).into()))
@@ -511,8 +515,7 @@ impl BView {
             .zip(present)
             .map(|(p, &here)| here.then(|| [f64::from(p[0]), f64::from(p[1])]))
             .collect();
-        let f = AgentFrame::of(self.frame, self.space, &world, self.reference);
-        let f = if mirror { f.mirrored() } else { f };
+        let f = AgentFrame::of(self.frame, self.space, &world, self.reference).mirrored_if(mirror);
         world
             .iter()
             .map(|p| p.map_or([0.0; 2], |p| f.to_local(p).map(|v| v as f32)))
@@ -629,7 +632,7 @@ impl Augment {
         let mut turns = config.rotate.then(|| rng("rotate"));
         let mut flips = config.flips_in(space).then(|| rng("flip"));
         std::iter::repeat_with(move || Self {
-            angle: (turns.as_mut()).map(|r| r.random::<f64>() * std::f64::consts::TAU),
+            angle: turns.as_mut().map(|r| r.random::<f64>() * TAU),
             mirror: flips.as_mut().is_some_and(|r| r.random::<bool>()),
         })
     }
@@ -885,7 +888,7 @@ mod tests {
         assert_ne!(angles, turns(1, refs.len()));
         assert!(angles.iter().all(|a| {
             let a = a.angle.unwrap();
-            (0.0..std::f64::consts::TAU).contains(&a)
+            (0.0..TAU).contains(&a)
         }));
         assert!(angles.iter().all(|a| !a.mirror), "b.flip is off");
         let host = |x: Tensor<3>| host_floats(x).unwrap();
