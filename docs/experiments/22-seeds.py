@@ -27,9 +27,13 @@ def main() -> None:
     for protocol, horizon, model in ROWS:
         ades = [m[protocol][fold][model][horizon]["ade"] for m in metrics]
         cells = [f"{a:.3f}" for a in ades]
-        mean, sd = statistics.mean(ades), statistics.stdev(ades)
-        print(f"| {protocol}, {horizon} | `{model}` | " + " | ".join(cells)
-              + f" | {mean:.3f} | {sd:.3f} | {100 * sd / mean:.0f} % |")
+        mean = statistics.mean(ades)
+        # One run has no spread.
+        spread = " - | - |"
+        if len(ades) > 1:
+            sd = statistics.stdev(ades)
+            spread = f" {sd:.3f} | {100 * sd / mean:.0f} % |"
+        print(f"| {protocol}, {horizon} | `{model}` | " + " | ".join(cells) + f" | {mean:.3f} |" + spread)
     for protocol in ("paper", "benchmark"):
         wins = sum(
             m[protocol][fold]["rdb@mean"]["12"]["ade"] <= m[protocol][fold]["b_lstm@mean"]["12"]["ade"]
