@@ -215,6 +215,11 @@ pub struct BConfig {
     /// (docs/experiments/13).
     #[serde(default = "BConfig::agent_frame")]
     pub ground_frame: crate::BFrame,
+    /// The learning-rate schedule of the benchmark protocol's Bs, one of
+    /// `b.schedule`'s; unset, they take `b.schedule`. The two spaces gain
+    /// from different schedules (docs/experiments/23).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground_schedule: Option<LrSchedule>,
     /// Gradient clipping by global norm.
     pub clip: f64,
     /// Optimisation.
@@ -293,6 +298,7 @@ impl Default for TrainConfig {
                 flip: false,
                 frame: crate::BFrame::Scene,
                 ground_frame: crate::BFrame::Agent,
+                ground_schedule: None,
                 clip: 10.0,
                 optim: OptimConfig {
                     epochs: 6,
@@ -524,6 +530,25 @@ impl BConfig {
     /// mirror across).
     pub fn flips_in(&self, space: crate::Space) -> bool {
         self.flip && self.frame_in(space).has_heading()
+    }
+
+    /// The learning-rate schedule of the Bs that train in `space`.
+    pub fn schedule_in(&self, space: crate::Space) -> LrSchedule {
+        match (space, self.ground_schedule) {
+            (crate::Space::Ground, Some(schedule)) => schedule,
+            _ => self.optim.schedule,
+        }
+    }
+
+    /// The settings as a B of `space` trains with them: its schedule in
+    /// `optim`, and `flip` only where it takes effect, so that a B's
+    /// stage key names what changes its weights and nothing else.
+    pub fn in_space(&self, space: crate::Space) -> Self {
+        let mut b = self.clone();
+        b.optim.schedule = self.schedule_in(space);
+        b.ground_schedule = None;
+        b.flip = self.flips_in(space);
+        b
     }
 
     /// The settings of the B that reads `inputs`. B(s) has no scene
@@ -969,6 +994,28 @@ mod tests {
         let scene = TrainConfig::load(Task::Crowd, None, &set).unwrap();
         assert_eq!(scene.b.frame_in(Space::Ground), BFrame::Scene);
         assert_eq!(scene.b.frame_in(Space::Image), BFrame::Scene);
+    }
+
+    #[test]
+    fn the_bs_in_metres_take_their_own_schedule_once_it_is_set() {
+        use crate::Space;
+        let set = |s: &[&str]| {
+            let s: Vec<String> = s.iter().map(|s| s.to_string()).collect();
+            TrainConfig::load(Task::Crowd, None, &s).unwrap().b
+        };
+        let both = set(&["b.schedule=\"cosine\""]);
+        assert_eq!(both.schedule_in(Space::Image), LrSchedule::Cosine);
+        assert_eq!(both.schedule_in(Space::Ground), LrSchedule::Cosine);
+        let ground = set(&["b.ground_schedule=\"cosine\""]);
+        assert_eq!(ground.schedule_in(Space::Image), LrSchedule::Constant);
+        assert_eq!(ground.schedule_in(Space::Ground), LrSchedule::Cosine);
+        // A ground B trains as it would with `b.schedule` set for both.
+        assert_eq!(ground.in_space(Space::Ground), both.in_space(Space::Ground));
+        let constant = set(&[]).in_space(Space::Image);
+        assert_eq!(ground.in_space(Space::Image), constant);
+        let pixels = set(&["b.schedule=\"cosine\"", "b.ground_schedule=\"constant\""]);
+        assert_eq!(pixels.schedule_in(Space::Ground), LrSchedule::Constant);
+        assert_eq!(pixels.in_space(Space::Image), both.in_space(Space::Image));
     }
 
     #[test]

@@ -792,9 +792,7 @@ impl<'a> FoldRun<'a> {
         let mut plans = Vec::new();
         for &space in spaces {
             for (i, &inputs) in variants.iter().enumerate() {
-                let mut b = config.b.for_inputs(inputs);
-                // Keyed as it takes effect: off where the frame has no heading.
-                b.flip = config.b.flips_in(space);
+                let b = config.b.for_inputs(inputs).in_space(space);
                 let mut settings = serde_json::json!({ "b": b });
                 if inputs.crop {
                     settings["crop"] = serde_json::json!(rdb_core::CROP_VERSION);
@@ -1033,7 +1031,7 @@ impl<'a> FoldRun<'a> {
             init,
             sets,
         } = job;
-        let b = &self.config.b;
+        let b = &self.config.b.in_space(plan.space);
         let clip = GradientClippingConfig::Norm(b.clip as f32);
         let optimizer = AdamConfig::new().with_grad_clipping(Some(clip));
         let run = self.run(&plan.stage, Stage::B);
