@@ -267,6 +267,16 @@ fn train_caches_retrains_downstream_and_repeats_its_weights() {
         ["cached"; 4],
         "a second run trains nothing"
     );
+    // A stage's config.toml is its training run's: a run that reuses it
+    // with other settings (none of which it reads) leaves the file alone.
+    let r_config = || {
+        let dir = ck.join("zara01").join(format!("r-{}", &key("r")[..16]));
+        std::fs::read_to_string(dir.join("config.toml")).unwrap()
+    };
+    let trained_with = r_config();
+    let out = train(&tables, &ck, &["--set", "eval.samples=3"]);
+    assert_eq!(outcomes(&out), ["cached"; 4], "{out}");
+    assert_eq!(r_config(), trained_with);
     // B's scores on the test scene come with every run; another scene scores otherwise.
     let test_nll = |out: &str| -> f64 {
         let row = out.lines().find(|l| l.starts_with("b ")).unwrap();

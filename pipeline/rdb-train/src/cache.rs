@@ -308,7 +308,11 @@ pub(crate) fn run<M: Module>(
         d => Outcome::Resumed { from_epoch: d },
     };
     std::fs::create_dir_all(&stage.dir).map_err(io("create folder", &stage.dir))?;
-    write_text(&stage.dir.join("config.toml"), &stage.config_toml)?;
+    // The config of the run that trains the stage; a run that reuses it
+    // may differ in settings the stage does not read.
+    if done < stage.epochs {
+        write_text(&stage.dir.join("config.toml"), &stage.config_toml)?;
+    }
     stage
         .reporter
         .stage_started(stage.name, stage.epochs, stage.batches, done);
