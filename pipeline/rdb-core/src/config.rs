@@ -215,11 +215,12 @@ pub struct BConfig {
     /// (docs/experiments/13).
     #[serde(default = "BConfig::agent_frame")]
     pub ground_frame: crate::BFrame,
-    /// The learning-rate schedule of the benchmark protocol's Bs, one of
-    /// `b.schedule`'s; unset, they take `b.schedule`. The two spaces gain
-    /// from different schedules (docs/experiments/23).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ground_schedule: Option<LrSchedule>,
+    /// The learning-rate schedule of the benchmark protocol's Bs (ground-plane
+    /// metres), one of `b.schedule`'s, which is then the paper protocol's Bs'
+    /// alone: `cosine` by default, a gain in metres on all five folds and a
+    /// loss on eth's paper protocol (docs/experiments/23, 24).
+    #[serde(default = "BConfig::cosine")]
+    pub ground_schedule: LrSchedule,
     /// Gradient clipping by global norm.
     pub clip: f64,
     /// Optimisation.
@@ -298,7 +299,7 @@ impl Default for TrainConfig {
                 flip: false,
                 frame: crate::BFrame::Scene,
                 ground_frame: crate::BFrame::Agent,
-                ground_schedule: None,
+                ground_schedule: LrSchedule::Cosine,
                 clip: 10.0,
                 optim: OptimConfig {
                     epochs: 6,
@@ -517,6 +518,10 @@ impl BConfig {
         crate::BFrame::Agent
     }
 
+    fn cosine() -> LrSchedule {
+        LrSchedule::Cosine
+    }
+
     /// The frame of the Bs that train in `space`.
     pub fn frame_in(&self, space: crate::Space) -> crate::BFrame {
         match space {
@@ -534,19 +539,18 @@ impl BConfig {
 
     /// The learning-rate schedule of the Bs that train in `space`.
     pub fn schedule_in(&self, space: crate::Space) -> LrSchedule {
-        match (space, self.ground_schedule) {
-            (crate::Space::Ground, Some(schedule)) => schedule,
-            _ => self.optim.schedule,
+        match space {
+            crate::Space::Image => self.optim.schedule,
+            crate::Space::Ground => self.ground_schedule,
         }
     }
 
     /// The settings as a B of `space` trains with them: its schedule in
-    /// `optim`, and `flip` only where it takes effect, so that a B's
-    /// stage key names what changes its weights and nothing else.
+    /// `optim` (`ground_schedule` then says nothing more), and `flip` only
+    /// where it takes effect.
     pub fn in_space(&self, space: crate::Space) -> Self {
         let mut b = self.clone();
         b.optim.schedule = self.schedule_in(space);
-        b.ground_schedule = None;
         b.flip = self.flips_in(space);
         b
     }
@@ -997,25 +1001,23 @@ mod tests {
     }
 
     #[test]
-    fn the_bs_in_metres_take_their_own_schedule_once_it_is_set() {
+    fn the_bs_in_metres_take_their_own_schedule() {
         use crate::Space;
         let set = |s: &[&str]| {
             let s: Vec<String> = s.iter().map(|s| s.to_string()).collect();
             TrainConfig::load(Task::Crowd, None, &s).unwrap().b
         };
-        let both = set(&["b.schedule=\"cosine\""]);
-        assert_eq!(both.schedule_in(Space::Image), LrSchedule::Cosine);
-        assert_eq!(both.schedule_in(Space::Ground), LrSchedule::Cosine);
-        let ground = set(&["b.ground_schedule=\"cosine\""]);
-        assert_eq!(ground.schedule_in(Space::Image), LrSchedule::Constant);
-        assert_eq!(ground.schedule_in(Space::Ground), LrSchedule::Cosine);
-        // A ground B trains as it would with `b.schedule` set for both.
-        assert_eq!(ground.in_space(Space::Ground), both.in_space(Space::Ground));
-        let constant = set(&[]).in_space(Space::Image);
-        assert_eq!(ground.in_space(Space::Image), constant);
+        let default = set(&[]);
+        assert_eq!(default.schedule_in(Space::Image), LrSchedule::Constant);
+        assert_eq!(default.schedule_in(Space::Ground), LrSchedule::Cosine);
         let pixels = set(&["b.schedule=\"cosine\"", "b.ground_schedule=\"constant\""]);
+        assert_eq!(pixels.schedule_in(Space::Image), LrSchedule::Cosine);
         assert_eq!(pixels.schedule_in(Space::Ground), LrSchedule::Constant);
-        assert_eq!(pixels.in_space(Space::Image), both.in_space(Space::Image));
+        // A B trains with its own space's schedule and no other.
+        let trained = |b: &BConfig, space| b.in_space(space).optim.schedule;
+        assert_eq!(trained(&default, Space::Ground), LrSchedule::Cosine);
+        assert_eq!(trained(&pixels, Space::Ground), LrSchedule::Constant);
+        assert_eq!(trained(&pixels, Space::Image), LrSchedule::Cosine);
     }
 
     #[test]

@@ -794,6 +794,10 @@ impl<'a> FoldRun<'a> {
             for (i, &inputs) in variants.iter().enumerate() {
                 let b = config.b.for_inputs(inputs).in_space(space);
                 let mut settings = serde_json::json!({ "b": b });
+                // `in_space` moved the space's schedule into `schedule`.
+                if let Some(b) = settings["b"].as_object_mut() {
+                    b.remove("ground_schedule");
+                }
                 if inputs.crop {
                     settings["crop"] = serde_json::json!(rdb_core::CROP_VERSION);
                 }
