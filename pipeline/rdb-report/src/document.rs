@@ -388,7 +388,7 @@ fn benchmark(doc: &mut Vec<Block>, c: &FoldDoc) {
         "Benchmark protocol (meters, observe 8, predict 12)".to_string(),
     ));
     doc.push(Block::Para(format!(
-        "The Social-GAN window rule on `world.txt` (UNIV = students001 + students003), ADE / FDE in meters as means over pedestrians. `{best}` takes the minimum over the samples per agent (not Social-GAN's per-scene minimum). RDB runs on the benchmark logs' frames with the fold's R, D and B; its normalised-pixel predictions are carried to meters through each scene's homography (Gaussians through its Jacobian)."
+        "The Social-GAN window rule on `world.txt` (UNIV = students001 + students003), ADE / FDE in meters as means over pedestrians. `{best}` takes the minimum over the samples per agent (not Social-GAN's per-scene minimum). RDB runs on the benchmark logs' frames with the fold's R and D and its Bs in meters (trained on the benchmark's standard training split, in the frame `b.ground_frame` names); their predictions and Gaussians are scored in meters as they come, and D reads the agents through each scene's homography."
     )));
     doc.push(Block::Para(cv_sampled_note(folds, best, samples)));
     let bench_models = [
