@@ -216,9 +216,9 @@ pub struct BConfig {
     #[serde(default = "BConfig::agent_frame")]
     pub ground_frame: crate::BFrame,
     /// The learning-rate schedule of the benchmark protocol's Bs (ground-plane
-    /// metres), one of `b.schedule`'s, which is then the paper protocol's Bs'
-    /// alone: `cosine` by default, a gain in metres on all five folds and a
-    /// loss on eth's paper protocol (docs/experiments/23, 24).
+    /// metres); `b.schedule` is the paper protocol's Bs'. `cosine` by default:
+    /// a gain in metres on all five folds, where in pixels it cost eth a
+    /// fifth (docs/experiments/23, 24).
     #[serde(default = "BConfig::cosine")]
     pub ground_schedule: LrSchedule,
     /// Gradient clipping by global norm.

@@ -792,20 +792,11 @@ impl<'a> FoldRun<'a> {
         let mut plans = Vec::new();
         for &space in spaces {
             for (i, &inputs) in variants.iter().enumerate() {
-                let b = config.b.for_inputs(inputs).in_space(space);
-                let mut settings = serde_json::json!({ "b": b });
-                // `in_space` moved the space's schedule into `schedule`.
-                if let Some(b) = settings["b"].as_object_mut() {
-                    b.remove("ground_schedule");
-                }
-                if inputs.crop {
-                    settings["crop"] = serde_json::json!(rdb_core::CROP_VERSION);
-                }
+                let settings = b_settings(&config.b, inputs, space);
                 let tables = match space {
                     Space::Image if inputs.crop => &image_frames,
                     Space::Image => &image,
                     Space::Ground => {
-                        settings["space"] = serde_json::json!(space);
                         if inputs.reads_frames() {
                             &ground
                         } else {
@@ -1225,6 +1216,24 @@ fn is_off(name: &str, value: &serde_json::Value) -> bool {
     }
 }
 
+/// The settings that key the B reading `inputs` in `space`: `b` as it
+/// trains there (`BConfig::in_space`), the crop's version if it reads the
+/// crop, and the space if it is not the paper protocol's.
+fn b_settings(b: &rdb_core::config::BConfig, inputs: BInputs, space: Space) -> serde_json::Value {
+    let mut settings = serde_json::json!({ "b": b.for_inputs(inputs).in_space(space) });
+    // `in_space` moved the space's schedule into `schedule`.
+    if let Some(b) = settings["b"].as_object_mut() {
+        b.remove("ground_schedule");
+    }
+    if inputs.crop {
+        settings["crop"] = serde_json::json!(rdb_core::CROP_VERSION);
+    }
+    if space == Space::Ground {
+        settings["space"] = serde_json::json!(space);
+    }
+    settings
+}
+
 /// A module's Burn `Config` as the JSON the contract keeps.
 fn json<C: serde::Serialize>(config: &C) -> serde_json::Value {
     serde_json::to_value(config).unwrap_or(serde_json::Value::Null)
@@ -1406,6 +1415,39 @@ mod tests {
         assert_eq!(on.settings["b"]["flip"], true);
         assert_eq!(on.settings["adapt"]["schedule"], "cosine");
         assert_ne!(on.hash(), off.hash());
+    }
+
+    #[test]
+    fn a_b_is_keyed_on_its_own_spaces_schedule_whichever_setting_names_it() {
+        let load = |set: &[&str]| {
+            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+            TrainConfig::load(rdb_core::Task::Crowd, None, &set)
+                .unwrap()
+                .b
+        };
+        let key = |b: &rdb_core::config::BConfig, space| {
+            Stage::B.key(1, b_settings(b, BInputs::S, space), &[], &[])
+        };
+        let hash = |b, space| key(b, space).hash();
+        let default = load(&[]);
+        let cosine = load(&[r#"b.schedule="cosine""#]);
+        let constant = load(&[r#"b.ground_schedule="constant""#]);
+        let ground = key(&default, Space::Ground);
+        assert_eq!(ground.settings["b"]["schedule"], "cosine");
+        assert!(ground.settings["b"].get("ground_schedule").is_none());
+        assert_eq!(ground.settings["space"], "ground");
+        // The Bs in pixels ignore the ground's schedule, and the ground's
+        // the pixels'.
+        let image = hash(&default, Space::Image);
+        assert_eq!(image, hash(&constant, Space::Image));
+        assert_ne!(image, hash(&cosine, Space::Image));
+        assert_eq!(ground.hash(), hash(&cosine, Space::Ground));
+        assert_ne!(ground.hash(), hash(&constant, Space::Ground));
+        assert!(
+            key(&constant, Space::Ground).settings["b"]
+                .get("schedule")
+                .is_none()
+        );
     }
 
     #[test]
