@@ -139,10 +139,10 @@ fn outcomes(out: &str) -> Vec<String> {
         .collect()
 }
 
-/// The digest of a stage's final weights, as its state.json records it.
-fn final_weights(checkpoints: &Path, stage: &str) -> String {
+/// The folder of fold zara01's stage `stage` (one key per stage here).
+fn stage_dir(checkpoints: &Path, stage: &str) -> PathBuf {
     let fold = checkpoints.join("zara01");
-    let dir = std::fs::read_dir(&fold)
+    std::fs::read_dir(&fold)
         .unwrap()
         .map(|e| e.unwrap().path())
         .find(|p| {
@@ -152,7 +152,12 @@ fn final_weights(checkpoints: &Path, stage: &str) -> String {
                 .unwrap()
                 .starts_with(&format!("{stage}-"))
         })
-        .unwrap();
+        .unwrap()
+}
+
+/// The digest of a stage's final weights, as its state.json records it.
+fn final_weights(checkpoints: &Path, stage: &str) -> String {
+    let dir = stage_dir(checkpoints, stage);
     let state: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("state.json")).unwrap()).unwrap();
     let digests = state["weights_sha256"].as_array().unwrap();
@@ -269,10 +274,7 @@ fn train_caches_retrains_downstream_and_repeats_its_weights() {
     );
     // A stage's config.toml is its training run's: a run that reuses it
     // with other settings (none of which it reads) leaves the file alone.
-    let r_config = || {
-        let dir = ck.join("zara01").join(format!("r-{}", &key("r")[..16]));
-        std::fs::read_to_string(dir.join("config.toml")).unwrap()
-    };
+    let r_config = || std::fs::read_to_string(stage_dir(&ck, "r").join("config.toml")).unwrap();
     let trained_with = r_config();
     let out = train(&tables, &ck, &["--set", "eval.samples=3"]);
     assert_eq!(outcomes(&out), ["cached"; 4], "{out}");
