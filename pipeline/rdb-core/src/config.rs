@@ -63,13 +63,55 @@ pub struct EvalConfig {
     /// rollout's error D's imagined frames cause.
     #[serde(default)]
     pub future_frames: bool,
-    /// Whether each B in an agent's frame predicts twice, on the agent's
-    /// track and on its mirror image across its heading, and the two are
-    /// averaged (the single predictions' midpoint, half the samples of
-    /// each), so that the prediction drifts to neither side of a straight
-    /// walk. The Bs in the scene's axes predict once.
+    /// What of each B's forecast in an agent's frame is averaged with that
+    /// of the agent's mirror image across its heading, so that it drifts to
+    /// neither side of a straight walk: `off`, `single` (the single
+    /// prediction is the two greedy paths' midpoint, the samples are the
+    /// track's own) or `all` (the samples also come from the two in turn;
+    /// `true` in older configs). The Bs in the scene's axes predict once.
     #[serde(default)]
-    pub mirror: bool,
+    pub mirror: Mirror,
+}
+
+/// What of a B's forecast in an agent's frame comes from the track's mirror
+/// image across the agent's heading (`eval.mirror`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Mirror {
+    /// Nothing: every rollout reads the agent's own track.
+    Off,
+    /// The single prediction is the midpoint of the greedy paths on the
+    /// track and on its mirror image; the samples are the track's own
+    /// (the default, chosen on held-out training cameras: experiment 25).
+    #[default]
+    Single,
+    /// As `single`, and the samples come from the two in turn (`true` in
+    /// configs written before `single` existed).
+    All,
+}
+
+impl<'de> Deserialize<'de> for Mirror {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        // Experiments 23 and 24 wrote `eval.mirror = true` for what is now `all`.
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Flag(bool),
+            Name(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Flag(false) => Ok(Self::Off),
+            Raw::Flag(true) => Ok(Self::All),
+            Raw::Name(name) => match name.as_str() {
+                "off" => Ok(Self::Off),
+                "single" => Ok(Self::Single),
+                "all" => Ok(Self::All),
+                other => Err(serde::de::Error::custom(format!(
+                    "eval.mirror {other:?}: expected \"off\", \"single\" or \"all\""
+                ))),
+            },
+        }
+    }
 }
 
 /// Epochs, batch and learning rate of a stage.
@@ -317,7 +359,7 @@ impl Default for TrainConfig {
                 temperature_sweep: vec![0.01, 0.1, 0.21, 0.5, 1.0],
                 sweep_stride: 4,
                 future_frames: false,
-                mirror: false,
+                mirror: Mirror::Single,
             },
         }
     }
@@ -1018,6 +1060,26 @@ mod tests {
         assert_eq!(trained(&default, Space::Ground), LrSchedule::Cosine);
         assert_eq!(trained(&pixels, Space::Ground), LrSchedule::Constant);
         assert_eq!(trained(&pixels, Space::Image), LrSchedule::Cosine);
+    }
+
+    #[test]
+    fn eval_mirror_takes_its_names_and_the_old_flags() {
+        let mirror = |v: &str| {
+            TrainConfig::load(Task::Crowd, None, &[format!("eval.mirror={v}")])
+                .map(|c| c.eval.mirror)
+        };
+        assert_eq!(mirror("\"off\"").unwrap(), Mirror::Off);
+        assert_eq!(mirror("\"single\"").unwrap(), Mirror::Single);
+        assert_eq!(mirror("\"all\"").unwrap(), Mirror::All);
+        assert_eq!(mirror("true").unwrap(), Mirror::All);
+        assert_eq!(mirror("false").unwrap(), Mirror::Off);
+        let err = mirror("\"half\"").unwrap_err().to_string();
+        assert!(err.contains("\"half\"") && err.contains("single"), "{err}");
+        // Written out and read back, the name survives.
+        let mut c = TrainConfig::load(Task::Crowd, None, &[]).unwrap();
+        c.eval.mirror = Mirror::Single;
+        let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
+        assert_eq!(back.eval.mirror, Mirror::Single);
     }
 
     #[test]

@@ -10,7 +10,7 @@ use burn::nn::LstmState;
 use burn::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rdb_core::{AgentFrame, BFrame, BInputs, Homography, Space};
+use rdb_core::{AgentFrame, BFrame, BInputs, Homography, Mirror, Space};
 use rdb_eval::{Forecast, Gaussian, Tracks, Window};
 use rdb_models::host_floats;
 use rdb_models::{AGENT_FEATURES, AgentLstm, MdnOutput, MdnRnn, OFFSET_SCALE, agent_features};
@@ -37,9 +37,9 @@ pub(crate) struct Predictor<'a> {
     pub(crate) temperature: f64,
     /// D steps on the true future frames' latents (`eval.future_frames`).
     pub(crate) future_frames: bool,
-    /// Averages each forecast with the mirror image's (`eval.mirror`), for
-    /// a B in an agent's frame.
-    pub(crate) mirror: bool,
+    /// What of each forecast is averaged with the mirror image's
+    /// (`eval.mirror`), for a B in an agent's frame.
+    pub(crate) mirror: Mirror,
     /// Where B's positions live and the frame it reads them in.
     pub(crate) coords: BCoords<'a>,
     /// The frames a B that reads the crop takes it from; `None` for the others.
@@ -238,25 +238,32 @@ impl Predictor<'_> {
         windows: &[&Window],
         seeds: &[u64],
     ) -> Result<Vec<Vec<Forecast>>> {
-        let plain = self.roll(tracks, windows, seeds, false)?;
-        if !self.mirror || !self.coords.frame.has_heading() {
+        let plain = self.roll(tracks, windows, seeds, false, self.samples)?;
+        if self.mirror == Mirror::Off || !self.coords.frame.has_heading() {
             return Ok(plain);
         }
-        let mirrored = self.roll(tracks, windows, seeds, true)?;
+        // For the single prediction alone the mirror needs only its greedy rollout.
+        let samples = if self.mirror == Mirror::All {
+            self.samples
+        } else {
+            0
+        };
+        let mirrored = self.roll(tracks, windows, seeds, true, samples)?;
         let pairs = plain.into_iter().zip(mirrored);
         Ok(pairs
             .map(|(a, b)| a.into_iter().zip(b).map(|(a, b)| halves(a, b)).collect())
             .collect())
     }
 
-    /// [`Self::predict`] once, in each agent's frame or (`mirror`) in its
-    /// mirror image across the agent's heading.
+    /// [`Self::predict`] once, with `samples` stochastic rollouts, in each
+    /// agent's frame or (`mirror`) in its mirror image across the agent's heading.
     fn roll(
         &self,
         tracks: &Tracks,
         windows: &[&Window],
         seeds: &[u64],
         mirror: bool,
+        samples: usize,
     ) -> Result<Vec<Vec<Forecast>>> {
         let Some(first) = windows.first() else {
             return Ok(Vec::new());
@@ -266,7 +273,7 @@ impl Predictor<'_> {
             .iter()
             .map(|&s| ChaCha8Rng::seed_from_u64(s))
             .collect();
-        let layout = Layout::new(windows, self.samples + 1);
+        let layout = Layout::new(windows, samples + 1);
         let mut d = if self.uses_d() {
             Some(self.warm_up_d(tracks, windows, obs, &layout, &mut rngs)?)
         } else {
@@ -300,7 +307,7 @@ impl Predictor<'_> {
             b.state = Some(state);
             b.gauss = last_gaussian(&g.mu, &g.sigma, &g.rho, 1)?;
         }
-        Ok(layout.forecasts(windows, &paths, self.samples))
+        Ok(layout.forecasts(windows, &paths, samples))
     }
 
     fn t3(&self, v: Vec<f32>, shape: [usize; 3]) -> Tensor<3> {
@@ -663,16 +670,21 @@ impl Layout {
 
 /// The forecast of two rollouts of one agent, each B's mirror image of the
 /// other's: the midpoint of their single predictions, and their samples
-/// taken in turn (the first is `a`'s first), as many as each has.
+/// taken in turn (the first is `a`'s first), as many as `a` has; `a`'s own
+/// when `b` has none (`eval.mirror = "single"`).
 fn halves(a: Forecast, b: Forecast) -> Forecast {
     let mean: Vec<[f64; 2]> = (a.mean.iter().zip(&b.mean))
         .map(|(p, q)| [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0])
         .collect();
-    let n = a.samples.len();
-    let samples: Vec<Vec<[f64; 2]>> = (a.samples.into_iter().zip(b.samples))
-        .flat_map(|(p, q)| [p, q])
-        .take(n)
-        .collect();
+    let samples: Vec<Vec<[f64; 2]>> = if b.samples.is_empty() {
+        a.samples
+    } else {
+        let n = a.samples.len();
+        (a.samples.into_iter().zip(b.samples))
+            .flat_map(|(p, q)| [p, q])
+            .take(n)
+            .collect()
+    };
     let gaussians = spread_about(&mean, &samples);
     Forecast {
         samples,
@@ -802,7 +814,7 @@ mod tests {
                 samples: 3,
                 temperature: 0.21,
                 future_frames,
-                mirror: false,
+                mirror: Mirror::Off,
                 coords: BCoords::IMAGE,
                 crops: None,
                 device: &device,
@@ -862,13 +874,26 @@ mod tests {
                 .flat_map(|(a, col)| a.mean.iter().map(move |p| (p[1] - col).abs()))
                 .fold(0.0, f64::max)
         };
-        let (plain, averaged) = (predict(BFrame::Agent, false), predict(BFrame::Agent, true));
+        let plain = predict(BFrame::Agent, Mirror::Off);
+        let averaged = predict(BFrame::Agent, Mirror::All);
+        let single = predict(BFrame::Agent, Mirror::Single);
         assert!(sideways(&plain) > 1e-4, "an untrained B drifts");
         assert!(sideways(&averaged) < 1e-6, "{}", sideways(&averaged));
         assert_eq!(averaged[0].samples.len(), 4);
         assert_eq!(averaged[0].samples[0], plain[0].samples[0]);
+        assert_ne!(averaged[0].samples[1], plain[0].samples[1]);
+        // `single` takes the same midpoint, and keeps every sample of the track's own B.
+        for (s, a) in single.iter().zip(&averaged) {
+            for (p, q) in s.mean.iter().zip(&a.mean) {
+                assert!((p[0] - q[0]).abs() < 1e-9 && (p[1] - q[1]).abs() < 1e-9);
+            }
+        }
+        assert_eq!(single[0].samples, plain[0].samples);
         // In the scene's axes there is no heading to mirror across.
-        assert_eq!(predict(BFrame::Scene, true), predict(BFrame::Scene, false));
+        assert_eq!(
+            predict(BFrame::Scene, Mirror::All),
+            predict(BFrame::Scene, Mirror::Off)
+        );
     }
 
     #[test]
