@@ -467,7 +467,7 @@ fn calibration(doc: &mut Vec<Block>, c: &FoldDoc) {
         "Calibration (average over the folds present: 12 steps, robot 32)".to_string(),
     ));
     doc.push(Block::Para(format!(
-        "Negative log-likelihood of the true positions (nats, in each protocol's units) and the share inside the predicted 1-sigma and 2-sigma ellipses; a calibrated Gaussian puts 39.3 % and 86.5 % there. `@mean` uses B's own Gaussians along the single prediction; the plain and `{best}` rows use, per step, the Gaussian matching the {samples} samples' spread."
+        "Negative log-likelihood of the true positions (nats, in each protocol's units) and the share inside the predicted 1-sigma and 2-sigma ellipses; a calibrated Gaussian puts 39.3 % and 86.5 % there. `@mean` uses, per step, a Gaussian centred on the single prediction with the {samples} samples' second moments about it (B's own per-step Gaussians, added up along the path, are far too narrow: a heading error persists); the plain and `{best}` rows use the Gaussian matching the samples' spread."
     )));
     let mut rows = Vec::new();
     for protocol in Protocol::ALL {
