@@ -198,83 +198,185 @@ fn fold_sections(
     Ok(())
 }
 
-/// The issue's goals, each measured.
+/// Issue 21's bars: how far below constant velocity the paper protocol's
+/// single prediction must be, as a share of it.
+const PAPER_BELOW_CV: f64 = 0.05;
+
+/// The benchmark's single prediction at most this (EqMotion's level).
+const BENCHMARK_SINGLE_BAR: (f64, f64) = (0.49, 1.03);
+
+/// The benchmark's best of K at most this (AgentFormer's level, about).
+const BENCHMARK_BEST_BAR: (f64, f64) = (0.25, 0.44);
+
+/// The 2-sigma coverage of RDB's one rollout a calibrated model lands in.
+const COVERAGE_BAND: (f64, f64) = (0.81, 0.91);
+
+/// Issue 21's accuracy goals and issue 24's robot goal, each measured. A
+/// row appears only where its scores are present.
 fn goals(doc: &mut Vec<Block>, c: &FoldDoc) {
-    let m = c.m;
-    let samples = c.samples;
-    let best = c.best.as_str();
-    let mut goals = Vec::new();
-    for (h, variant, what) in [
-        (8, "rdb", "one rollout"),
-        (12, "rdb", "one rollout"),
-        (8, "rdb@mean", "single prediction"),
-        (12, "rdb@mean", "single prediction"),
-    ] {
-        if let (Some(r), Some(c)) = (
-            m.get(Protocol::Paper, AVERAGE, variant, h),
-            m.get(Protocol::Paper, AVERAGE, "const_vel", h),
-        ) {
-            let paper = PAPER_TABLE_I.iter().find(|p| p.0 == "rdb" && p.1 == h);
-            goals.push(vec![
-                format!("paper, {h} steps: RDB ({what}) below constant velocity"),
-                format!("{:.3} / {:.3}", r.ade, r.fde),
-                format!("{:.3} / {:.3}", c.ade, c.fde),
-                verdict(r.ade < c.ade && r.fde < c.fde, r.ade - c.ade),
-                paper.map_or(String::new(), |p| {
-                    format!("paper's RDB {:.3} / {:.3}", p.2, p.3)
-                }),
-            ]);
-        }
-    }
-    if let (Some(r), Some(c)) = (
-        m.get(Protocol::Benchmark, AVERAGE, "rdb@mean", 12),
-        m.get(Protocol::Benchmark, AVERAGE, "const_vel", 12),
-    ) {
-        goals.push(vec![
-            "benchmark: RDB single prediction below constant velocity".to_string(),
-            format!("{:.3} / {:.3}", r.ade, r.fde),
-            format!("{:.3} / {:.3}", c.ade, c.fde),
-            verdict(r.ade < c.ade && r.fde < c.fde, r.ade - c.ade),
-            "published constant velocity 0.52 / 1.14".to_string(),
-        ]);
-    }
-    if let Some(r) = m.get(Protocol::Benchmark, AVERAGE, &format!("rdb{best}"), 12) {
-        goals.push(vec![
-            format!("benchmark: RDB best of {samples} below Social-STGCNN"),
-            format!("{:.3} / {:.3}", r.ade, r.fde),
-            "0.440 / 0.750".to_string(),
-            verdict(r.ade < 0.44 && r.fde < 0.75, r.ade - 0.44),
-            String::new(),
-        ]);
-    }
-    if let (Some(r), Some(b)) = (
-        m.get(Protocol::Robot, AVERAGE, "rdb", 32),
-        m.get(Protocol::Robot, AVERAGE, "b_lstm", 32),
-    ) {
-        goals.push(vec![
-            "robot: RDB (one rollout) at most half of B(s)'s ADE".to_string(),
-            format!("{:.3} / {:.3}", r.ade, r.fde),
-            format!("{:.3} (half of {:.3})", b.ade / 2.0, b.ade),
-            verdict(r.ade <= b.ade / 2.0, r.ade - b.ade / 2.0),
-            format!(
-                "paper: RDB {:.2}, LSTM {:.2}",
-                PAPER_ROBOT[0].1, PAPER_ROBOT[1].1
-            ),
-        ]);
-    }
     doc.push(Block::Heading(2, "Goals".to_string()));
+    doc.push(Block::Para(format!(
+        "The goals of issue 21 (twelve steps unless said, the average over the folds present) and issue 24. A best of {} is the per-agent minimum over the samples, averaged over the agents.",
+        c.samples
+    )));
     doc.push(Block::Table(
-        [
-            "goal",
-            "RDB ADE / FDE",
-            "bar ADE / FDE",
-            "met?",
-            "reference",
-        ]
-        .map(String::from)
-        .to_vec(),
-        goals,
+        ["goal", "measured", "bar", "met?", "reference"]
+            .map(String::from)
+            .to_vec(),
+        goal_rows(c.m, &c.scenes, &c.best),
     ));
+}
+
+/// The goals table's rows: `scenes` are the folds present, then `average`.
+fn goal_rows(m: &Metrics, scenes: &[&str], best: &str) -> Vec<Vec<String>> {
+    let mut rows: Vec<Vec<String>> = [8, 12]
+        .into_iter()
+        .filter_map(|h| paper_goal(m, h))
+        .collect();
+    rows.extend(benchmark_single_goal(m));
+    rows.extend(benchmark_best_goal(m, best));
+    let folds: Vec<&str> = scenes.iter().copied().filter(|s| *s != AVERAGE).collect();
+    for protocol in [Protocol::Paper, Protocol::Benchmark] {
+        rows.extend(scene_modules_goal(m, protocol, &folds));
+    }
+    for protocol in [Protocol::Paper, Protocol::Benchmark] {
+        rows.extend(coverage_goal(m, protocol));
+    }
+    rows.extend(robot_goal(m));
+    rows
+}
+
+/// The paper protocol's single prediction at least [`PAPER_BELOW_CV`] below
+/// constant velocity at horizon `h`, in ADE and FDE.
+fn paper_goal(m: &Metrics, h: usize) -> Option<Vec<String>> {
+    let r = m.get(Protocol::Paper, AVERAGE, "rdb@mean", h)?;
+    let c = m.get(Protocol::Paper, AVERAGE, "const_vel", h)?;
+    let bar = (
+        c.ade * (1.0 - PAPER_BELOW_CV),
+        c.fde * (1.0 - PAPER_BELOW_CV),
+    );
+    Some(vec![
+        format!(
+            "paper, {h} steps: RDB's single prediction {:.0} % below constant velocity",
+            PAPER_BELOW_CV * 100.0
+        ),
+        pair(Some(r)),
+        format!("{:.3} / {:.3} (CV {})", bar.0, bar.1, pair(Some(c))),
+        verdict(r.ade <= bar.0 && r.fde <= bar.1, r.ade - bar.0),
+        PAPER_TABLE_I
+            .iter()
+            .find(|p| p.0 == "rdb" && p.1 == h)
+            .map_or(String::new(), |p| {
+                format!("paper's RDB (one rollout) {:.3} / {:.3}", p.2, p.3)
+            }),
+    ])
+}
+
+/// The benchmark's single prediction below constant velocity and at most
+/// [`BENCHMARK_SINGLE_BAR`].
+fn benchmark_single_goal(m: &Metrics) -> Option<Vec<String>> {
+    let r = m.get(Protocol::Benchmark, AVERAGE, "rdb@mean", 12)?;
+    let c = m.get(Protocol::Benchmark, AVERAGE, "const_vel", 12)?;
+    let bar = (
+        BENCHMARK_SINGLE_BAR.0.min(c.ade),
+        BENCHMARK_SINGLE_BAR.1.min(c.fde),
+    );
+    Some(vec![
+        "benchmark: RDB's single prediction below constant velocity and EqMotion's level"
+            .to_string(),
+        pair(Some(r)),
+        format!("{:.3} / {:.3} (CV {})", bar.0, bar.1, pair(Some(c))),
+        verdict(r.ade <= bar.0 && r.fde <= bar.1, r.ade - bar.0),
+        "EqMotion 0.49 / 1.03, SingularTrajectory 0.47 / 0.90".to_string(),
+    ])
+}
+
+/// The benchmark's best of K below `cv_sampled`'s and at most
+/// [`BENCHMARK_BEST_BAR`].
+fn benchmark_best_goal(m: &Metrics, best: &str) -> Option<Vec<String>> {
+    let r = m.get(Protocol::Benchmark, AVERAGE, &format!("rdb{best}"), 12)?;
+    let c = m.get(
+        Protocol::Benchmark,
+        AVERAGE,
+        &format!("cv_sampled{best}"),
+        12,
+    )?;
+    let bar = (
+        BENCHMARK_BEST_BAR.0.min(c.ade),
+        BENCHMARK_BEST_BAR.1.min(c.fde),
+    );
+    Some(vec![
+        format!(
+            "benchmark: RDB's {} below `cv_sampled`'s",
+            best.trim_start_matches('@')
+        ),
+        pair(Some(r)),
+        format!("{:.3} / {:.3} (cv_sampled {})", bar.0, bar.1, pair(Some(c))),
+        verdict(r.ade <= bar.0 && r.fde <= bar.1, r.ade - bar.0),
+        "AgentFormer 0.23 / 0.39, SingularTrajectory 0.21 / 0.32".to_string(),
+    ])
+}
+
+/// R and D help: RDB's single prediction at least as good as B(s)'s (ADE)
+/// on all the folds present but one.
+fn scene_modules_goal(m: &Metrics, protocol: Protocol, folds: &[&str]) -> Option<Vec<String>> {
+    let h = protocol.max_horizon();
+    let pairs: Vec<(f64, f64)> = folds
+        .iter()
+        .filter_map(|f| {
+            let r = m.get(protocol, f, "rdb@mean", h)?;
+            let b = m.get(protocol, f, "b_lstm@mean", h)?;
+            Some((r.ade, b.ade))
+        })
+        .collect();
+    if pairs.is_empty() {
+        return None;
+    }
+    let helped = pairs.iter().filter(|(r, b)| r <= b).count();
+    let needed = pairs.len().saturating_sub(1).max(1);
+    Some(vec![
+        format!("{protocol}: RDB's single prediction at least as good as B(s)'s (ADE)"),
+        format!("{helped} of {} folds", pairs.len()),
+        format!("{needed} of {}", pairs.len()),
+        if helped >= needed { "yes" } else { "no" }.to_string(),
+        "the paper's claim, Table II".to_string(),
+    ])
+}
+
+/// RDB's one rollout puts [`COVERAGE_BAND`] of the truth inside its 2-sigma ellipse.
+fn coverage_goal(m: &Metrics, protocol: Protocol) -> Option<Vec<String>> {
+    let cover = m
+        .get(protocol, AVERAGE, "rdb", protocol.max_horizon())?
+        .coverage_2sigma?;
+    let (lo, hi) = COVERAGE_BAND;
+    Some(vec![
+        format!("{protocol}: RDB's 2-sigma coverage near a calibrated 86.5 %"),
+        format!("{:.1} %", cover * 100.0),
+        format!("{:.0}-{:.0} %", lo * 100.0, hi * 100.0),
+        if (lo..=hi).contains(&cover) {
+            "yes"
+        } else {
+            "no"
+        }
+        .to_string(),
+        String::new(),
+    ])
+}
+
+/// Issue 24's goal: RDB's one rollout at most half of B(s)'s ADE on the robot's test layout.
+fn robot_goal(m: &Metrics) -> Option<Vec<String>> {
+    let r = m.get(Protocol::Robot, AVERAGE, "rdb", 32)?;
+    let b = m.get(Protocol::Robot, AVERAGE, "b_lstm", 32)?;
+    Some(vec![
+        "robot: RDB (one rollout) at most half of B(s)'s ADE".to_string(),
+        pair(Some(r)),
+        format!("{:.3} (half of {:.3})", b.ade / 2.0, b.ade),
+        verdict(r.ade <= b.ade / 2.0, r.ade - b.ade / 2.0),
+        format!(
+            "paper: RDB {:.2}, LSTM {:.2}",
+            PAPER_ROBOT[0].1, PAPER_ROBOT[1].1
+        ),
+    ])
 }
 
 /// Table I: RDB and B-LSTM on the paper protocol, beside the paper.
@@ -1249,5 +1351,104 @@ mod tests {
         }
         assert_eq!(bar_models(&m, &["eth", "zara01"]), ["rdb", "const_vel"]);
         assert_eq!(bar_models(&m, &["zara01"]), ["const_vel"]);
+    }
+
+    fn put(m: &mut Metrics, protocol: Protocol, scene: &str, model: &str, ade: f64, cover: f64) {
+        let score = Score {
+            ade,
+            fde: 2.0 * ade,
+            windows: 1,
+            agents: 1,
+            nll: None,
+            coverage_1sigma: None,
+            coverage_2sigma: Some(cover),
+        };
+        let h = protocol.max_horizon();
+        m.protocols
+            .entry(protocol)
+            .or_default()
+            .entry(scene.into())
+            .or_default()
+            .entry(model.into())
+            .or_default()
+            .insert(h, score);
+    }
+
+    #[test]
+    fn the_goals_hold_each_bar_to_its_measure() {
+        let mut m = Metrics::default();
+        // Paper: RDB 3 % below CV, short of the 5 % bar; R and D help on neither fold.
+        for (scene, rdb, b) in [("eth", 0.070, 0.060), ("hotel", 0.030, 0.020)] {
+            put(&mut m, Protocol::Paper, scene, "rdb@mean", rdb, 0.0);
+            put(&mut m, Protocol::Paper, scene, "b_lstm@mean", b, 0.0);
+        }
+        put(&mut m, Protocol::Paper, AVERAGE, "rdb@mean", 0.058, 0.0);
+        put(&mut m, Protocol::Paper, AVERAGE, "const_vel", 0.060, 0.0);
+        put(&mut m, Protocol::Paper, AVERAGE, "rdb", 0.06, 0.86);
+        // Benchmark: below CV and EqMotion; a best of 20 below cv_sampled but above 0.25.
+        for scene in ["eth", "hotel"] {
+            put(&mut m, Protocol::Benchmark, scene, "rdb@mean", 0.4, 0.0);
+            put(&mut m, Protocol::Benchmark, scene, "b_lstm@mean", 0.5, 0.0);
+        }
+        put(&mut m, Protocol::Benchmark, AVERAGE, "rdb@mean", 0.45, 0.0);
+        put(&mut m, Protocol::Benchmark, AVERAGE, "const_vel", 0.52, 0.0);
+        put(
+            &mut m,
+            Protocol::Benchmark,
+            AVERAGE,
+            "rdb@best20",
+            0.30,
+            0.0,
+        );
+        put(
+            &mut m,
+            Protocol::Benchmark,
+            AVERAGE,
+            "cv_sampled@best20",
+            0.35,
+            0.0,
+        );
+        put(&mut m, Protocol::Benchmark, AVERAGE, "rdb", 0.7, 0.75);
+        let rows = goal_rows(&m, &["eth", "hotel", AVERAGE], "@best20");
+        let met: Vec<(&str, &str)> = rows
+            .iter()
+            .map(|r| (r[0].as_str(), r[3].split(' ').next().unwrap_or("")))
+            .collect();
+        assert_eq!(
+            met,
+            [
+                (
+                    "paper, 12 steps: RDB's single prediction 5 % below constant velocity",
+                    "no"
+                ),
+                (
+                    "benchmark: RDB's single prediction below constant velocity and EqMotion's level",
+                    "yes"
+                ),
+                ("benchmark: RDB's best20 below `cv_sampled`'s", "no"),
+                (
+                    "paper: RDB's single prediction at least as good as B(s)'s (ADE)",
+                    "no"
+                ),
+                (
+                    "benchmark: RDB's single prediction at least as good as B(s)'s (ADE)",
+                    "yes"
+                ),
+                (
+                    "paper: RDB's 2-sigma coverage near a calibrated 86.5 %",
+                    "yes"
+                ),
+                (
+                    "benchmark: RDB's 2-sigma coverage near a calibrated 86.5 %",
+                    "no"
+                ),
+            ]
+        );
+        assert_eq!(rows[0][2], "0.057 / 0.114 (CV 0.060 / 0.120)");
+        assert_eq!(rows[2][2], "0.250 / 0.440 (cv_sampled 0.350 / 0.700)");
+        assert_eq!(
+            (rows[3][1].as_str(), rows[3][2].as_str()),
+            ("0 of 2 folds", "1 of 2")
+        );
     }
 }
