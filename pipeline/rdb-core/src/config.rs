@@ -790,6 +790,22 @@ impl TrainConfig {
     pub fn to_toml(&self) -> String {
         toml::to_string(self).unwrap_or_default()
     }
+
+    /// A config from its whole TOML text, as [`Self::to_toml`] writes it.
+    pub fn from_toml(text: &str) -> Result<Self> {
+        toml::from_str(text).map_err(|e| Error::Config(e.to_string()))
+    }
+}
+
+impl EvalConfig {
+    /// The settings as the `[eval]` table of a config file.
+    pub fn to_toml(&self) -> String {
+        let mut table = toml::Table::new();
+        if let Ok(eval) = toml::Value::try_from(self) {
+            table.insert("eval".to_string(), eval);
+        }
+        toml::to_string(&table).unwrap_or_default()
+    }
 }
 
 /// The config reference in `docs/training.md`: every setting of the run

@@ -176,6 +176,7 @@ fn fold_sections(
         )),
         Block::Code(format!("rdb report --fold {}", fold_names.join(","))),
     ]);
+    eval_settings(doc, folds);
 
     let c = FoldDoc {
         out,
@@ -196,6 +197,35 @@ fn fold_sections(
     figures(doc, &c);
     speed(doc, &c);
     Ok(())
+}
+
+/// The evaluation settings the folds were predicted with, once if they
+/// share them, else per group of folds.
+fn eval_settings(doc: &mut Vec<Block>, folds: &[FoldResults]) {
+    let mut groups: Vec<(String, Vec<&str>)> = Vec::new();
+    for f in folds {
+        let toml = f.config.eval.to_toml();
+        match groups.iter_mut().find(|(t, _)| *t == toml) {
+            Some((_, names)) => names.push(&f.fold),
+            None => groups.push((toml, vec![&f.fold])),
+        }
+    }
+    if let [(toml, _)] = &groups[..] {
+        doc.push(Block::Para(
+            "The evaluation settings, the run config's `[eval]` table (docs/training.md says what each does):"
+                .to_string(),
+        ));
+        doc.push(Block::Code(toml.trim_end().to_string()));
+        return;
+    }
+    doc.push(Block::Para(
+        "The folds were predicted with different evaluation settings, so their averages mix them:"
+            .to_string(),
+    ));
+    for (toml, names) in groups {
+        doc.push(Block::Para(format!("Folds {}:", names.join(", "))));
+        doc.push(Block::Code(toml.trim_end().to_string()));
+    }
 }
 
 /// Issue 21's bars: how far below constant velocity the paper protocol's
@@ -1372,6 +1402,44 @@ mod tests {
             .entry(model.into())
             .or_default()
             .insert(h, score);
+    }
+
+    #[test]
+    fn the_eval_settings_are_shown_once_or_per_group_of_folds() {
+        let fold = |name: &str, mirror| {
+            let mut config = rdb_core::TrainConfig::default();
+            config.eval.mirror = mirror;
+            FoldResults::new(name, &config)
+        };
+        let codes = |doc: &[Block]| -> Vec<String> {
+            doc.iter()
+                .filter_map(|b| match b {
+                    Block::Code(c) => Some(c.clone()),
+                    _ => None,
+                })
+                .collect()
+        };
+        let (single, off) = (rdb_core::Mirror::Single, rdb_core::Mirror::Off);
+        let mut doc = Vec::new();
+        eval_settings(&mut doc, &[fold("eth", single), fold("hotel", single)]);
+        let shown = codes(&doc);
+        assert_eq!(shown.len(), 1);
+        assert!(shown[0].starts_with("[eval]") && shown[0].contains("mirror = \"single\""));
+
+        let mut doc = Vec::new();
+        eval_settings(
+            &mut doc,
+            &[
+                fold("eth", single),
+                fold("hotel", off),
+                fold("univ", single),
+            ],
+        );
+        assert_eq!(codes(&doc).len(), 2);
+        assert!(
+            doc.iter()
+                .any(|b| matches!(b, Block::Para(p) if p == "Folds eth, univ:"))
+        );
     }
 
     #[test]

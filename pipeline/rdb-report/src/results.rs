@@ -43,8 +43,10 @@ pub struct FoldResults {
     pub phases: Vec<(String, f64)>,
     /// Wall time of the fold's report up to the run-wide documents, training cache lookups included.
     pub seconds: f64,
-    /// The run config.
-    pub config_toml: String,
+    /// The run config. Fold files written before it was a table hold its
+    /// TOML text under `config_toml`.
+    #[serde(alias = "config_toml", deserialize_with = "config_or_its_toml")]
+    pub config: TrainConfig,
     /// `cv_sampled`'s noise per protocol, fitted on the fold's training split.
     #[serde(default)]
     pub cv_noise: BTreeMap<Protocol, CvNoise>,
@@ -68,7 +70,7 @@ impl FoldResults {
             predict_agent_windows_per_second: 0.0,
             phases: Vec::new(),
             seconds: 0.0,
-            config_toml: config.to_toml(),
+            config: config.clone(),
             cv_noise: BTreeMap::new(),
             reconstruction: None,
         }
@@ -99,6 +101,17 @@ impl FoldResults {
     /// Every fold's results in `out/folds`, in fold-name order.
     pub fn load_all(out: &Path) -> Result<Vec<Self>> {
         load_json_dir(&out.join("folds"))
+    }
+}
+
+/// A fold file's run config: the table, or an older file's TOML text.
+fn config_or_its_toml<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<TrainConfig, D::Error> {
+    use serde::de::Error as _;
+    match serde_json::Value::deserialize(d)? {
+        serde_json::Value::String(text) => TrainConfig::from_toml(&text).map_err(D::Error::custom),
+        table => TrainConfig::deserialize(table).map_err(D::Error::custom),
     }
 }
 
@@ -157,4 +170,31 @@ pub(crate) fn write_text(path: &Path, text: &str) -> Result<()> {
             })
         })
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fold_file_keeps_its_config_as_a_table_and_reads_an_older_ones_toml() {
+        let mut config = TrainConfig::default();
+        config.eval.mirror = rdb_core::Mirror::Off;
+        let results = FoldResults::new("hotel", &config);
+        let json = serde_json::to_value(&results).unwrap();
+        assert!(json["config"]["eval"].is_object());
+        let back: FoldResults = serde_json::from_value(json.clone()).unwrap();
+        assert_eq!(back, results);
+
+        let mut older = json;
+        let fields = older.as_object_mut().unwrap();
+        fields.remove("config");
+        fields.insert("config_toml".into(), config.to_toml().into());
+        let read: FoldResults = serde_json::from_value(older.clone()).unwrap();
+        assert_eq!(read.config, config);
+
+        older["config_toml"] = "eval = 3".into();
+        let err = serde_json::from_value::<FoldResults>(older).unwrap_err();
+        assert!(err.to_string().contains("eval"), "{err}");
+    }
 }
