@@ -337,8 +337,8 @@ fn benchmark_best_goal(m: &Metrics, best: &str) -> Option<Vec<String>> {
     );
     Some(vec![
         format!(
-            "benchmark: RDB's {} below `cv_sampled`'s",
-            best.trim_start_matches('@')
+            "benchmark: RDB's best of {} below `cv_sampled`'s",
+            best.trim_start_matches("@best")
         ),
         pair(Some(r)),
         format!("{:.3} / {:.3} (cv_sampled {})", bar.0, bar.1, pair(Some(c))),
@@ -1493,7 +1493,7 @@ mod tests {
                     "benchmark: RDB's single prediction below constant velocity and EqMotion's level",
                     "yes"
                 ),
-                ("benchmark: RDB's best20 below `cv_sampled`'s", "no"),
+                ("benchmark: RDB's best of 20 below `cv_sampled`'s", "no"),
                 (
                     "paper: RDB's single prediction at least as good as B(s)'s (ADE)",
                     "no"
