@@ -71,6 +71,17 @@ pub struct EvalConfig {
     /// `true` in older configs). The Bs in the scene's axes predict once.
     #[serde(default)]
     pub mirror: Mirror,
+    /// How far the paper protocol's Bs' single prediction (normalised
+    /// pixels) is drawn from B's greedy path toward constant velocity's: 0
+    /// keeps B's, 1 is constant velocity; the samples stay B's. 0.6 by
+    /// default, chosen on cameras held out of fold zara01 (docs/experiments/26).
+    #[serde(default)]
+    pub shrink: f64,
+    /// `shrink` for the benchmark protocol's Bs (ground-plane metres). 0 by
+    /// default: the held-out cameras choose 1, where the single prediction
+    /// would be constant velocity's and no longer B's (docs/experiments/26).
+    #[serde(default)]
+    pub ground_shrink: f64,
 }
 
 /// What of a B's forecast in an agent's frame comes from the track's mirror
@@ -360,6 +371,8 @@ impl Default for TrainConfig {
                 sweep_stride: 4,
                 future_frames: false,
                 mirror: Mirror::Single,
+                shrink: 0.6,
+                ground_shrink: 0.0,
             },
         }
     }
@@ -777,6 +790,16 @@ impl TrainConfig {
                 config.b.validation
             )));
         }
+        for (key, v) in [
+            ("eval.shrink", config.eval.shrink),
+            ("eval.ground_shrink", config.eval.ground_shrink),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(Error::Config(format!(
+                    "{key} = {v}: must be a share in [0, 1] (0 keeps B's path, 1 is constant velocity)"
+                )));
+            }
+        }
         if !(config.b.rollout_weight >= 0.0 && config.b.rollout_weight.is_finite()) {
             return Err(Error::Config(format!(
                 "b.rollout_weight = {}: must be a finite weight, 0 or more",
@@ -798,6 +821,14 @@ impl TrainConfig {
 }
 
 impl EvalConfig {
+    /// The shrink toward constant velocity of the Bs that predict in `space`.
+    pub fn shrink_in(&self, space: crate::Space) -> f64 {
+        match space {
+            crate::Space::Image => self.shrink,
+            crate::Space::Ground => self.ground_shrink,
+        }
+    }
+
     /// The settings as the `[eval]` table of a config file.
     pub fn to_toml(&self) -> String {
         let mut table = toml::Table::new();
@@ -1096,6 +1127,39 @@ mod tests {
         c.eval.mirror = Mirror::Single;
         let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
         assert_eq!(back.eval.mirror, Mirror::Single);
+    }
+
+    #[test]
+    fn each_space_takes_its_own_shrink_in_zero_to_one() {
+        let load = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            TrainConfig::load(Task::Crowd, None, &sets)
+        };
+        let c = load(&["eval.shrink=0.25", "eval.ground_shrink=0.75"]).unwrap();
+        assert_eq!(c.eval.shrink_in(crate::Space::Image), 0.25);
+        assert_eq!(c.eval.shrink_in(crate::Space::Ground), 0.75);
+        for bad in [
+            "eval.shrink=1.5",
+            "eval.ground_shrink=-0.1",
+            "eval.shrink=nan",
+        ] {
+            let err = load(&[bad]).unwrap_err().to_string();
+            let key = bad.split('=').next().unwrap_or_default();
+            assert!(
+                err.contains(&format!("{key} = ")) && err.contains("[0, 1]"),
+                "{err}"
+            );
+        }
+        // A config written before the shrink existed predicted without one.
+        let mut table = toml::Table::try_from(TrainConfig::default()).unwrap();
+        let eval = table
+            .get_mut("eval")
+            .and_then(toml::Value::as_table_mut)
+            .unwrap();
+        eval.remove("shrink");
+        eval.remove("ground_shrink");
+        let older: TrainConfig = table.try_into().unwrap();
+        assert_eq!((older.eval.shrink, older.eval.ground_shrink), (0.0, 0.0));
     }
 
     #[test]

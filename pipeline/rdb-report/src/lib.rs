@@ -217,6 +217,7 @@ fn forecasts(
                 temperature,
                 future_frames: config.eval.future_frames,
                 mirror: config.eval.mirror,
+                shrink: config.eval.shrink_in(space),
                 coords,
                 crops: background.as_deref().map(|background| CropSource {
                     images: &scene.images,

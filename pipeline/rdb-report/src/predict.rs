@@ -11,7 +11,7 @@ use burn::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rdb_core::{AgentFrame, BFrame, BInputs, Homography, Mirror, Space};
-use rdb_eval::{Forecast, Gaussian, Tracks, Window};
+use rdb_eval::{AgentWindow, Forecast, Gaussian, Tracks, Window};
 use rdb_models::host_floats;
 use rdb_models::{AGENT_FEATURES, AgentLstm, MdnOutput, MdnRnn, OFFSET_SCALE, agent_features};
 
@@ -40,6 +40,9 @@ pub(crate) struct Predictor<'a> {
     /// What of each forecast is averaged with the mirror image's
     /// (`eval.mirror`), for a B in an agent's frame.
     pub(crate) mirror: Mirror,
+    /// How far the single prediction is drawn toward constant velocity
+    /// (`eval.shrink`, or `eval.ground_shrink` in metres).
+    pub(crate) shrink: f64,
     /// Where B's positions live and the frame it reads them in.
     pub(crate) coords: BCoords<'a>,
     /// The frames a B that reads the crop takes it from; `None` for the others.
@@ -233,6 +236,27 @@ impl Predictor<'_> {
     /// window, so D and B run it once per window and each rollout starts
     /// from a copy of its window's states.
     pub(crate) fn predict(
+        &self,
+        tracks: &Tracks,
+        windows: &[&Window],
+        seeds: &[u64],
+    ) -> Result<Vec<Vec<Forecast>>> {
+        let forecasts = self.mirrored(tracks, windows, seeds)?;
+        if self.shrink == 0.0 {
+            return Ok(forecasts);
+        }
+        Ok((windows.iter().zip(forecasts))
+            .map(|(w, f)| {
+                (w.agents.iter().zip(f))
+                    .map(|(a, f)| toward_cv(f, a, self.shrink))
+                    .collect()
+            })
+            .collect())
+    }
+
+    /// [`Self::predict`]'s forecasts before the shrink: each agent's own, or
+    /// averaged with its mirror image's as `eval.mirror` says.
+    fn mirrored(
         &self,
         tracks: &Tracks,
         windows: &[&Window],
@@ -693,6 +717,23 @@ fn halves(a: Forecast, b: Forecast) -> Forecast {
     }
 }
 
+/// `f` with its single prediction drawn the share `shrink` of the way to
+/// the agent's constant velocity, and its Gaussians the samples' spread
+/// about it. A B's departures from a straight walk are noisy on a camera it
+/// has never seen; shrinking them trades their bias for less variance.
+fn toward_cv(f: Forecast, agent: &AgentWindow, shrink: f64) -> Forecast {
+    let cv = rdb_eval::constant_velocity(agent, f.mean.len()).mean;
+    let mean: Vec<[f64; 2]> = (f.mean.iter().zip(&cv))
+        .map(|(p, c)| [0, 1].map(|i| p[i] + shrink * (c[i] - p[i])))
+        .collect();
+    let gaussians = spread_about(&mean, &f.samples);
+    Forecast {
+        samples: f.samples,
+        mean,
+        gaussians,
+    }
+}
+
 /// The Gaussian at each step centred on `mean` with the samples' second
 /// moments about it. B's own per-step Gaussians, added up along the greedy
 /// path, were far too narrow (a third of the truth inside 2 sigma): they
@@ -815,6 +856,7 @@ mod tests {
                 temperature: 0.21,
                 future_frames,
                 mirror: Mirror::Off,
+                shrink: 0.0,
                 coords: BCoords::IMAGE,
                 crops: None,
                 device: &device,
@@ -860,6 +902,7 @@ mod tests {
                 temperature: 0.21,
                 future_frames: false,
                 mirror,
+                shrink: 0.0,
                 coords: BCoords {
                     frame,
                     ground: None,
@@ -894,6 +937,63 @@ mod tests {
             predict(BFrame::Scene, Mirror::All),
             predict(BFrame::Scene, Mirror::Off)
         );
+    }
+
+    #[test]
+    fn a_shrink_draws_the_single_prediction_toward_constant_velocity_and_keeps_the_samples() {
+        let device = rdb_models::cpu_device();
+        let d = MdnRnnConfig::new()
+            .with_latent(4)
+            .with_hidden(8)
+            .with_max_agents(3)
+            .with_agent_embedding(6)
+            .init(&device);
+        let b = AgentLstmConfig::new(0).with_hidden(8).init(&device);
+        let latents = vec![vec![0.0; 4]; 10];
+        let (tracks, window) = walkers(2);
+        let predict = |shrink| {
+            let p = Predictor {
+                d: &d,
+                b: &b,
+                inputs: BInputs::parse("s").unwrap(),
+                latents: &latents,
+                max_agents: 3,
+                d_noise: false,
+                samples: 4,
+                temperature: 0.21,
+                future_frames: false,
+                mirror: Mirror::Single,
+                shrink,
+                coords: BCoords {
+                    frame: BFrame::Agent,
+                    ground: None,
+                },
+                crops: None,
+                device: &device,
+            };
+            p.predict(&tracks, &[&window], &[7]).unwrap().remove(0)
+        };
+        let (own, half, cv) = (predict(0.0), predict(0.5), predict(1.0));
+        for (k, a) in window.agents.iter().enumerate() {
+            let straight = rdb_eval::constant_velocity(a, window.steps).mean;
+            assert_ne!(
+                own[k].mean, straight,
+                "an untrained B does not walk straight"
+            );
+            let steps = own[k].mean.iter().zip(&half[k].mean).zip(&cv[k].mean);
+            for (((b, h), c), line) in steps.zip(&straight) {
+                for i in 0..2 {
+                    assert!((h[i] - (b[i] + line[i]) / 2.0).abs() < 1e-12);
+                    assert!((c[i] - line[i]).abs() < 1e-12);
+                }
+            }
+            assert_eq!(cv[k].mean.len(), window.steps);
+            assert_eq!(half[k].samples, own[k].samples);
+            assert_eq!(
+                half[k].gaussians,
+                spread_about(&half[k].mean, &own[k].samples)
+            );
+        }
     }
 
     #[test]

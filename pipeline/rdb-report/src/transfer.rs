@@ -411,6 +411,7 @@ pub fn transfer(
             temperature: config.eval.temperature,
             future_frames: config.eval.future_frames,
             mirror: config.eval.mirror,
+            shrink: config.eval.shrink_in(rdb_core::Space::Image),
             coords: crate::predict::BCoords {
                 frame: plan.frame,
                 ground: None,
