@@ -877,41 +877,70 @@ mod tests {
         assert!(err.contains("no frame 10"), "{err}");
     }
 
-    #[test]
-    fn a_mirrored_average_drifts_to_neither_side_of_a_straight_walk() {
-        let device = rdb_models::cpu_device();
-        let d = MdnRnnConfig::new()
-            .with_latent(4)
-            .with_hidden(8)
-            .with_max_agents(3)
-            .with_agent_embedding(6)
-            .init(&device);
-        let b = AgentLstmConfig::new(0).with_hidden(8).init(&device);
-        let latents = vec![vec![0.0; 4]; 10];
-        // Each walker walks straight along the rows, at column 0.3 or 0.4.
-        let (tracks, window) = walkers(2);
-        let predict = |frame, mirror| {
+    /// An untrained D and B(s) over ten frames of blank latents.
+    struct UntrainedBs {
+        device: Device,
+        d: MdnRnn,
+        b: AgentLstm,
+        latents: Vec<Vec<f32>>,
+    }
+
+    impl UntrainedBs {
+        fn new() -> Self {
+            let device = rdb_models::cpu_device();
+            let d = MdnRnnConfig::new()
+                .with_latent(4)
+                .with_hidden(8)
+                .with_max_agents(3)
+                .with_agent_embedding(6)
+                .init(&device);
+            let b = AgentLstmConfig::new(0).with_hidden(8).init(&device);
+            let latents = vec![vec![0.0; 4]; 10];
+            Self {
+                device,
+                d,
+                b,
+                latents,
+            }
+        }
+
+        /// B(s)'s forecasts of `window`'s agents, four samples each.
+        fn predict(
+            &self,
+            (tracks, window): (&Tracks, &Window),
+            frame: BFrame,
+            mirror: Mirror,
+            shrink: f64,
+        ) -> Vec<Forecast> {
             let p = Predictor {
-                d: &d,
-                b: &b,
+                d: &self.d,
+                b: &self.b,
                 inputs: BInputs::parse("s").unwrap(),
-                latents: &latents,
+                latents: &self.latents,
                 max_agents: 3,
                 d_noise: false,
                 samples: 4,
                 temperature: 0.21,
                 future_frames: false,
                 mirror,
-                shrink: 0.0,
+                shrink,
                 coords: BCoords {
                     frame,
                     ground: None,
                 },
                 crops: None,
-                device: &device,
+                device: &self.device,
             };
-            p.predict(&tracks, &[&window], &[7]).unwrap().remove(0)
-        };
+            p.predict(tracks, &[window], &[7]).unwrap().remove(0)
+        }
+    }
+
+    #[test]
+    fn a_mirrored_average_drifts_to_neither_side_of_a_straight_walk() {
+        let model = UntrainedBs::new();
+        // Each walker walks straight along the rows, at column 0.3 or 0.4.
+        let (tracks, window) = walkers(2);
+        let predict = |frame, mirror| model.predict((&tracks, &window), frame, mirror, 0.0);
         let sideways = |f: &[Forecast]| -> f64 {
             (f.iter().zip([0.3, 0.4]))
                 .flat_map(|(a, col)| a.mean.iter().map(move |p| (p[1] - col).abs()))
@@ -941,38 +970,10 @@ mod tests {
 
     #[test]
     fn a_shrink_draws_the_single_prediction_toward_constant_velocity_and_keeps_the_samples() {
-        let device = rdb_models::cpu_device();
-        let d = MdnRnnConfig::new()
-            .with_latent(4)
-            .with_hidden(8)
-            .with_max_agents(3)
-            .with_agent_embedding(6)
-            .init(&device);
-        let b = AgentLstmConfig::new(0).with_hidden(8).init(&device);
-        let latents = vec![vec![0.0; 4]; 10];
+        let model = UntrainedBs::new();
         let (tracks, window) = walkers(2);
-        let predict = |shrink| {
-            let p = Predictor {
-                d: &d,
-                b: &b,
-                inputs: BInputs::parse("s").unwrap(),
-                latents: &latents,
-                max_agents: 3,
-                d_noise: false,
-                samples: 4,
-                temperature: 0.21,
-                future_frames: false,
-                mirror: Mirror::Single,
-                shrink,
-                coords: BCoords {
-                    frame: BFrame::Agent,
-                    ground: None,
-                },
-                crops: None,
-                device: &device,
-            };
-            p.predict(&tracks, &[&window], &[7]).unwrap().remove(0)
-        };
+        let predict =
+            |shrink| model.predict((&tracks, &window), BFrame::Agent, Mirror::Single, shrink);
         let (own, half, cv) = (predict(0.0), predict(0.5), predict(1.0));
         for (k, a) in window.agents.iter().enumerate() {
             let straight = rdb_eval::constant_velocity(a, window.steps).mean;
