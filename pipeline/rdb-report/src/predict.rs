@@ -720,7 +720,7 @@ fn halves(a: Forecast, b: Forecast) -> Forecast {
 /// `f` with its single prediction drawn the share `shrink` of the way to
 /// the agent's constant velocity, and its Gaussians the samples' spread
 /// about it. A B's departures from a straight walk are noisy on a camera it
-/// has never seen; shrinking them trades their bias for less variance.
+/// has never seen; shrinking them accepts some bias for less variance.
 fn toward_cv(f: Forecast, agent: &AgentWindow, shrink: f64) -> Forecast {
     let cv = rdb_eval::constant_velocity(agent, f.mean.len()).mean;
     let mean: Vec<[f64; 2]> = (f.mean.iter().zip(&cv))
