@@ -285,21 +285,44 @@ fn paper_goal(m: &Metrics, h: usize) -> Option<Vec<String>> {
         c.ade * (1.0 - PAPER_BELOW_CV),
         c.fde * (1.0 - PAPER_BELOW_CV),
     );
-    Some(vec![
+    Some(bar_row(
         format!(
             "paper, {h} steps: RDB's single prediction {:.0} % below constant velocity",
             PAPER_BELOW_CV * 100.0
         ),
-        pair(Some(r)),
-        format!("{:.3} / {:.3} (CV {})", bar.0, bar.1, pair(Some(c))),
-        verdict(r.ade <= bar.0 && r.fde <= bar.1, r.ade - bar.0),
+        r,
+        bar,
+        ("CV", c),
         PAPER_TABLE_I
             .iter()
             .find(|p| p.0 == "rdb" && p.1 == h)
             .map_or(String::new(), |p| {
                 format!("paper's RDB (one rollout) {:.3} / {:.3}", p.2, p.3)
             }),
-    ])
+    ))
+}
+
+/// A goal row where `r` must be at most `bar` in ADE and FDE, a bar set
+/// from the baseline `(name, score)`.
+fn bar_row(
+    goal: String,
+    r: &Score,
+    bar: (f64, f64),
+    (name, baseline): (&str, &Score),
+    reference: String,
+) -> Vec<String> {
+    vec![
+        goal,
+        pair(Some(r)),
+        format!(
+            "{:.3} / {:.3} ({name} {})",
+            bar.0,
+            bar.1,
+            pair(Some(baseline))
+        ),
+        verdict(r.ade <= bar.0 && r.fde <= bar.1, r.ade - bar.0),
+        reference,
+    ]
 }
 
 /// The benchmark's single prediction below constant velocity and at most
@@ -311,14 +334,14 @@ fn benchmark_single_goal(m: &Metrics) -> Option<Vec<String>> {
         BENCHMARK_SINGLE_BAR.0.min(c.ade),
         BENCHMARK_SINGLE_BAR.1.min(c.fde),
     );
-    Some(vec![
+    Some(bar_row(
         "benchmark: RDB's single prediction below constant velocity and EqMotion's level"
             .to_string(),
-        pair(Some(r)),
-        format!("{:.3} / {:.3} (CV {})", bar.0, bar.1, pair(Some(c))),
-        verdict(r.ade <= bar.0 && r.fde <= bar.1, r.ade - bar.0),
+        r,
+        bar,
+        ("CV", c),
         "EqMotion 0.49 / 1.03, SingularTrajectory 0.47 / 0.90".to_string(),
-    ])
+    ))
 }
 
 /// The benchmark's best of K below `cv_sampled`'s and at most
@@ -335,16 +358,16 @@ fn benchmark_best_goal(m: &Metrics, best: &str) -> Option<Vec<String>> {
         BENCHMARK_BEST_BAR.0.min(c.ade),
         BENCHMARK_BEST_BAR.1.min(c.fde),
     );
-    Some(vec![
+    Some(bar_row(
         format!(
             "benchmark: RDB's best of {} below `cv_sampled`'s",
             best.trim_start_matches("@best")
         ),
-        pair(Some(r)),
-        format!("{:.3} / {:.3} (cv_sampled {})", bar.0, bar.1, pair(Some(c))),
-        verdict(r.ade <= bar.0 && r.fde <= bar.1, r.ade - bar.0),
+        r,
+        bar,
+        ("cv_sampled", c),
         "AgentFormer 0.23 / 0.39, SingularTrajectory 0.21 / 0.32".to_string(),
-    ])
+    ))
 }
 
 /// R and D help: RDB's single prediction at least as good as B(s)'s (ADE)
