@@ -82,6 +82,14 @@ pub struct EvalConfig {
     /// would be constant velocity's and no longer B's (docs/experiments/26).
     #[serde(default)]
     pub ground_shrink: f64,
+    /// How much wider than B's own Gaussian each sampled step of the paper
+    /// protocol's Bs is drawn: its standard deviations are multiplied by
+    /// this (1 draws from B's Gaussian; the greedy path does not move).
+    #[serde(default = "BConfig::unit")]
+    pub spread: f64,
+    /// `spread` for the benchmark protocol's Bs (ground-plane metres).
+    #[serde(default = "BConfig::unit")]
+    pub ground_spread: f64,
 }
 
 /// What of a B's forecast in an agent's frame comes from the track's mirror
@@ -373,6 +381,8 @@ impl Default for TrainConfig {
                 mirror: Mirror::Single,
                 shrink: 0.6,
                 ground_shrink: 0.0,
+                spread: 1.0,
+                ground_spread: 1.0,
             },
         }
     }
@@ -800,6 +810,16 @@ impl TrainConfig {
                 )));
             }
         }
+        for (key, v) in [
+            ("eval.spread", config.eval.spread),
+            ("eval.ground_spread", config.eval.ground_spread),
+        ] {
+            if !(v > 0.0 && v <= 10.0) {
+                return Err(Error::Config(format!(
+                    "{key} = {v}: must be a factor in (0, 10] on B's standard deviations (1 keeps B's)"
+                )));
+            }
+        }
         if !(config.b.rollout_weight >= 0.0 && config.b.rollout_weight.is_finite()) {
             return Err(Error::Config(format!(
                 "b.rollout_weight = {}: must be a finite weight, 0 or more",
@@ -826,6 +846,15 @@ impl EvalConfig {
         match space {
             crate::Space::Image => self.shrink,
             crate::Space::Ground => self.ground_shrink,
+        }
+    }
+
+    /// The factor on B's standard deviations when the Bs that predict in
+    /// `space` draw their samples.
+    pub fn spread_in(&self, space: crate::Space) -> f64 {
+        match space {
+            crate::Space::Image => self.spread,
+            crate::Space::Ground => self.ground_spread,
         }
     }
 
@@ -1160,6 +1189,35 @@ mod tests {
         eval.remove("ground_shrink");
         let older: TrainConfig = table.try_into().unwrap();
         assert_eq!((older.eval.shrink, older.eval.ground_shrink), (0.0, 0.0));
+    }
+
+    #[test]
+    fn each_space_takes_its_own_spread_a_positive_factor() {
+        let load = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            TrainConfig::load(Task::Crowd, None, &sets)
+        };
+        let c = load(&["eval.spread=1.5", "eval.ground_spread=2"]).unwrap();
+        assert_eq!(c.eval.spread_in(crate::Space::Image), 1.5);
+        assert_eq!(c.eval.spread_in(crate::Space::Ground), 2.0);
+        for bad in ["eval.spread=0", "eval.ground_spread=-1", "eval.spread=nan"] {
+            let err = load(&[bad]).unwrap_err().to_string();
+            let key = bad.split('=').next().unwrap_or_default();
+            assert!(
+                err.contains(&format!("{key} = ")) && err.contains("(0, 10]"),
+                "{err}"
+            );
+        }
+        // A config written before the spread existed drew from B's own Gaussian.
+        let mut table = toml::Table::try_from(TrainConfig::default()).unwrap();
+        let eval = table
+            .get_mut("eval")
+            .and_then(toml::Value::as_table_mut)
+            .unwrap();
+        eval.remove("spread");
+        eval.remove("ground_spread");
+        let older: TrainConfig = table.try_into().unwrap();
+        assert_eq!((older.eval.spread, older.eval.ground_spread), (1.0, 1.0));
     }
 
     #[test]

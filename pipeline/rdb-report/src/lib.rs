@@ -218,6 +218,7 @@ fn forecasts(
                 future_frames: config.eval.future_frames,
                 mirror: config.eval.mirror,
                 shrink: config.eval.shrink_in(space),
+                spread: config.eval.spread_in(space),
                 coords,
                 crops: background.as_deref().map(|background| CropSource {
                     images: &scene.images,

@@ -43,6 +43,9 @@ pub(crate) struct Predictor<'a> {
     /// How far the single prediction is drawn toward constant velocity
     /// (`eval.shrink`, or `eval.ground_shrink` in metres).
     pub(crate) shrink: f64,
+    /// The factor on B's standard deviations in its stochastic rollouts
+    /// (`eval.spread`, or `eval.ground_spread` in metres).
+    pub(crate) spread: f64,
     /// Where B's positions live and the frame it reads them in.
     pub(crate) coords: BCoords<'a>,
     /// The frames a B that reads the crop takes it from; `None` for the others.
@@ -242,20 +245,21 @@ impl Predictor<'_> {
         seeds: &[u64],
     ) -> Result<Vec<Vec<Forecast>>> {
         let forecasts = self.mirrored(tracks, windows, seeds)?;
-        if self.shrink == 0.0 {
-            return Ok(forecasts);
-        }
         Ok((windows.iter().zip(forecasts))
             .map(|(w, f)| {
                 (w.agents.iter().zip(f))
-                    .map(|(a, f)| toward_cv(f, a, self.shrink))
+                    .map(|(a, f)| {
+                        let mut f = toward_cv(f, a, self.shrink);
+                        f.gaussians = spread_about(&f.mean, &f.samples);
+                        f
+                    })
                     .collect()
             })
             .collect())
     }
 
-    /// [`Self::predict`]'s forecasts before the shrink: each agent's own, or
-    /// averaged with its mirror image's as `eval.mirror` says.
+    /// [`Self::predict`]'s paths before the shrink, without Gaussians: each
+    /// agent's own, or averaged with its mirror image's as `eval.mirror` says.
     fn mirrored(
         &self,
         tracks: &Tracks,
@@ -473,6 +477,7 @@ impl Predictor<'_> {
             let row_states = row_states.zip(&b.frames[rows.clone()]);
             for (((step, last), frame), path) in row_states.zip(&mut paths[rows]) {
                 let Step { mu, sigma, rho } = *step;
+                let sigma = sigma.map(|s| s * self.spread);
                 let d = if ro.stochastic {
                     let rng = &mut rngs[ro.window];
                     let (e1, e2) = (normal(rng), normal(rng));
@@ -679,11 +684,10 @@ impl Layout {
                             .map(|j| paths[self.row_start[j] + i].clone())
                             .collect();
                         let mean = paths[self.row_start[greedy] + i].clone();
-                        let gaussians = spread_about(&mean, &samples);
                         Forecast {
                             samples,
                             mean,
-                            gaussians,
+                            gaussians: Vec::new(),
                         }
                     })
                     .collect()
@@ -709,29 +713,26 @@ fn halves(a: Forecast, b: Forecast) -> Forecast {
             .take(n)
             .collect()
     };
-    let gaussians = spread_about(&mean, &samples);
     Forecast {
         samples,
         mean,
-        gaussians,
+        gaussians: Vec::new(),
     }
 }
 
 /// `f` with its single prediction drawn the share `shrink` of the way to
-/// the agent's constant velocity, and its Gaussians the samples' spread
-/// about it. A B's departures from a straight walk are noisy on a camera it
-/// has never seen; shrinking them accepts some bias for less variance.
-fn toward_cv(f: Forecast, agent: &AgentWindow, shrink: f64) -> Forecast {
-    let cv = rdb_eval::constant_velocity(agent, f.mean.len()).mean;
-    let mean: Vec<[f64; 2]> = (f.mean.iter().zip(&cv))
-        .map(|(p, c)| [0, 1].map(|i| p[i] + shrink * (c[i] - p[i])))
-        .collect();
-    let gaussians = spread_about(&mean, &f.samples);
-    Forecast {
-        samples: f.samples,
-        mean,
-        gaussians,
+/// the agent's constant velocity. A B's departures from a straight walk are
+/// noisy on a camera it has never seen; shrinking them accepts some bias
+/// for less variance.
+fn toward_cv(mut f: Forecast, agent: &AgentWindow, shrink: f64) -> Forecast {
+    if shrink == 0.0 {
+        return f;
     }
+    let cv = rdb_eval::constant_velocity(agent, f.mean.len()).mean;
+    for (p, c) in f.mean.iter_mut().zip(&cv) {
+        *p = [0, 1].map(|i| p[i] + shrink * (c[i] - p[i]));
+    }
+    f
 }
 
 /// The Gaussian at each step centred on `mean` with the samples' second
@@ -857,6 +858,7 @@ mod tests {
                 future_frames,
                 mirror: Mirror::Off,
                 shrink: 0.0,
+                spread: 1.0,
                 coords: BCoords::IMAGE,
                 crops: None,
                 device: &device,
@@ -904,13 +906,14 @@ mod tests {
             }
         }
 
-        /// B(s)'s forecasts of `window`'s agents, four samples each.
+        /// B(s)'s forecasts of `window`'s agents, four samples each, with
+        /// `eval.shrink` and `eval.spread` as given.
         fn predict(
             &self,
             (tracks, window): (&Tracks, &Window),
             frame: BFrame,
             mirror: Mirror,
-            shrink: f64,
+            (shrink, spread): (f64, f64),
         ) -> Vec<Forecast> {
             let p = Predictor {
                 d: &self.d,
@@ -924,6 +927,7 @@ mod tests {
                 future_frames: false,
                 mirror,
                 shrink,
+                spread,
                 coords: BCoords {
                     frame,
                     ground: None,
@@ -940,7 +944,7 @@ mod tests {
         let model = UntrainedBs::new();
         // Each walker walks straight along the rows, at column 0.3 or 0.4.
         let (tracks, window) = walkers(2);
-        let predict = |frame, mirror| model.predict((&tracks, &window), frame, mirror, 0.0);
+        let predict = |frame, mirror| model.predict((&tracks, &window), frame, mirror, (0.0, 1.0));
         let sideways = |f: &[Forecast]| -> f64 {
             (f.iter().zip([0.3, 0.4]))
                 .flat_map(|(a, col)| a.mean.iter().map(move |p| (p[1] - col).abs()))
@@ -972,8 +976,14 @@ mod tests {
     fn a_shrink_draws_the_single_prediction_toward_constant_velocity_and_keeps_the_samples() {
         let model = UntrainedBs::new();
         let (tracks, window) = walkers(2);
-        let predict =
-            |shrink| model.predict((&tracks, &window), BFrame::Agent, Mirror::Single, shrink);
+        let predict = |shrink| {
+            model.predict(
+                (&tracks, &window),
+                BFrame::Agent,
+                Mirror::Single,
+                (shrink, 1.0),
+            )
+        };
         let (own, half, cv) = (predict(0.0), predict(0.5), predict(1.0));
         for (k, a) in window.agents.iter().enumerate() {
             let straight = rdb_eval::constant_velocity(a, window.steps).mean;
@@ -994,6 +1004,33 @@ mod tests {
                 half[k].gaussians,
                 spread_about(&half[k].mean, &own[k].samples)
             );
+        }
+    }
+
+    #[test]
+    fn a_spread_widens_each_sampled_step_and_leaves_the_greedy_path() {
+        let model = UntrainedBs::new();
+        let (tracks, window) = walkers(2);
+        let predict = |spread| {
+            model.predict(
+                (&tracks, &window),
+                BFrame::Scene,
+                Mirror::Off,
+                (0.0, spread),
+            )
+        };
+        let (own, wide) = (predict(1.0), predict(2.0));
+        for (o, w) in own.iter().zip(&wide) {
+            assert_eq!(o.mean, w.mean);
+            // The first step is drawn from the same state with the same
+            // noise, so its distance from the greedy step doubles.
+            for (so, sw) in o.samples.iter().zip(&w.samples) {
+                for i in 0..2 {
+                    let (d_own, d_wide) = (so[0][i] - o.mean[0][i], sw[0][i] - w.mean[0][i]);
+                    assert!(d_own.abs() > 1e-9);
+                    assert!((d_wide - 2.0 * d_own).abs() < 1e-6 * d_own.abs().max(1e-3));
+                }
+            }
         }
     }
 

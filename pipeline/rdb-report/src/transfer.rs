@@ -412,6 +412,7 @@ pub fn transfer(
             future_frames: config.eval.future_frames,
             mirror: config.eval.mirror,
             shrink: config.eval.shrink_in(rdb_core::Space::Image),
+            spread: config.eval.spread_in(rdb_core::Space::Image),
             coords: crate::predict::BCoords {
                 frame: plan.frame,
                 ground: None,
