@@ -1,6 +1,8 @@
 """Experiment 27's tables: each B's samples at each `eval.spread`, from runs' metrics.json.
 
-usage: python3 27-spread.py SPREAD:RUN_DIR [SPREAD:RUN_DIR ...]
+usage: python3 27-spread.py [--setting NAME] VALUE:RUN_DIR [VALUE:RUN_DIR ...]
+(NAME heads the value column, `spread` unless given: experiment 28 reads
+`eval.persistence` runs with it.)
 Each RUN_DIR is a report run (its metrics.json, or one per camera below it).
 Prints, per protocol and model at 12 steps, the camera-averaged one rollout
 (ADE / FDE), best of 20 (ADE / FDE), negative log-likelihood of the truth
@@ -32,9 +34,12 @@ def row(ms: list[dict], protocol: str, model: str) -> list[float]:
 
 
 def main() -> None:
-    runs = [(k, cameras(Path(d))) for k, d in (a.split(":", 1) for a in sys.argv[1:])]
+    args, setting = sys.argv[1:], "spread"
+    if args[:1] == ["--setting"]:
+        setting, args = args[1], args[2:]
+    runs = [(k, cameras(Path(d))) for k, d in (a.split(":", 1) for a in args)]
     runs.sort(key=lambda r: float(r[0]))
-    print("| protocol | model | spread | one rollout | best of 20 | NLL | 2-sigma |")
+    print(f"| protocol | model | {setting} | one rollout | best of 20 | NLL | 2-sigma |")
     print("|---|---|---|---|---|---|---|")
     for protocol in PROTOCOLS:
         for model in MODELS:

@@ -93,6 +93,17 @@ pub struct EvalConfig {
     /// by default for the same reason.
     #[serde(default = "BConfig::unit")]
     pub ground_spread: f64,
+    /// How much of each sampled step's noise the paper protocol's Bs carry
+    /// over from the step before, as the correlation of a first-order
+    /// autoregression with unit variance: 0 draws each step afresh (as B
+    /// was trained, one step at a time), 1 keeps one draw for the whole
+    /// rollout, so that an error of heading or pace persists as it does in
+    /// a walk. Each step's marginal Gaussian stays B's.
+    #[serde(default)]
+    pub persistence: f64,
+    /// `persistence` for the benchmark protocol's Bs (ground-plane metres).
+    #[serde(default)]
+    pub ground_persistence: f64,
 }
 
 /// What of a B's forecast in an agent's frame comes from the track's mirror
@@ -386,6 +397,8 @@ impl Default for TrainConfig {
                 ground_shrink: 0.0,
                 spread: 1.0,
                 ground_spread: 1.0,
+                persistence: 0.0,
+                ground_persistence: 0.0,
             },
         }
     }
@@ -814,6 +827,16 @@ impl TrainConfig {
             }
         }
         for (key, v) in [
+            ("eval.persistence", config.eval.persistence),
+            ("eval.ground_persistence", config.eval.ground_persistence),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(Error::Config(format!(
+                    "{key} = {v}: must be a correlation in [0, 1] (0 draws each step afresh, 1 once per rollout)"
+                )));
+            }
+        }
+        for (key, v) in [
             ("eval.spread", config.eval.spread),
             ("eval.ground_spread", config.eval.ground_spread),
         ] {
@@ -849,6 +872,15 @@ impl EvalConfig {
         match space {
             crate::Space::Image => self.shrink,
             crate::Space::Ground => self.ground_shrink,
+        }
+    }
+
+    /// How much of each sampled step's noise the Bs that predict in `space`
+    /// carry over from the step before.
+    pub fn persistence_in(&self, space: crate::Space) -> f64 {
+        match space {
+            crate::Space::Image => self.persistence,
+            crate::Space::Ground => self.ground_persistence,
         }
     }
 
@@ -1161,66 +1193,79 @@ mod tests {
         assert_eq!(back.eval.mirror, Mirror::Single);
     }
 
-    #[test]
-    fn each_space_takes_its_own_shrink_in_zero_to_one() {
-        let load = |sets: &[&str]| {
-            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-            TrainConfig::load(Task::Crowd, None, &sets)
-        };
-        let c = load(&["eval.shrink=0.25", "eval.ground_shrink=0.75"]).unwrap();
-        assert_eq!(c.eval.shrink_in(crate::Space::Image), 0.25);
-        assert_eq!(c.eval.shrink_in(crate::Space::Ground), 0.75);
-        for bad in [
-            "eval.shrink=1.5",
-            "eval.ground_shrink=-0.1",
-            "eval.shrink=nan",
-        ] {
-            let err = load(&[bad]).unwrap_err().to_string();
-            let key = bad.split('=').next().unwrap_or_default();
-            assert!(
-                err.contains(&format!("{key} = ")) && err.contains("[0, 1]"),
-                "{err}"
-            );
-        }
-        // A config written before the shrink existed predicted without one.
-        let mut table = toml::Table::try_from(TrainConfig::default()).unwrap();
-        let eval = table
-            .get_mut("eval")
-            .and_then(toml::Value::as_table_mut)
-            .unwrap();
-        eval.remove("shrink");
-        eval.remove("ground_shrink");
-        let older: TrainConfig = table.try_into().unwrap();
-        assert_eq!((older.eval.shrink, older.eval.ground_shrink), (0.0, 0.0));
+    /// One of `[eval]`'s settings that each space takes its own of.
+    struct SpaceSetting {
+        name: &'static str,
+        of: fn(&EvalConfig, crate::Space) -> f64,
+        value: f64,
+        refused: [&'static str; 3],
+        /// The range the error names.
+        range: &'static str,
+        /// What a config written before the setting existed predicted with.
+        before: f64,
     }
 
     #[test]
-    fn each_space_takes_its_own_spread_a_positive_factor() {
-        let load = |sets: &[&str]| {
-            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-            TrainConfig::load(Task::Crowd, None, &sets)
-        };
-        let c = load(&["eval.spread=1.5", "eval.ground_spread=2"]).unwrap();
-        assert_eq!(c.eval.spread_in(crate::Space::Image), 1.5);
-        assert_eq!(c.eval.spread_in(crate::Space::Ground), 2.0);
-        for bad in ["eval.spread=0", "eval.ground_spread=-1", "eval.spread=nan"] {
-            let err = load(&[bad]).unwrap_err().to_string();
-            let key = bad.split('=').next().unwrap_or_default();
-            assert!(
-                err.contains(&format!("{key} = ")) && err.contains("(0, 10]"),
-                "{err}"
-            );
-        }
-        // A config written before the spread existed drew from B's own Gaussian.
-        let mut table = toml::Table::try_from(TrainConfig::default()).unwrap();
-        let eval = table
-            .get_mut("eval")
-            .and_then(toml::Value::as_table_mut)
+    fn each_space_takes_its_own_prediction_settings_each_in_its_range() {
+        let load = |sets: &[String]| TrainConfig::load(Task::Crowd, None, sets);
+        let settings = [
+            SpaceSetting {
+                name: "shrink",
+                of: EvalConfig::shrink_in,
+                value: 0.25,
+                refused: ["1.5", "-0.1", "nan"],
+                range: "[0, 1]",
+                before: 0.0,
+            },
+            SpaceSetting {
+                name: "spread",
+                of: EvalConfig::spread_in,
+                value: 1.5,
+                refused: ["0", "-1", "nan"],
+                range: "(0, 10]",
+                before: 1.0,
+            },
+            SpaceSetting {
+                name: "persistence",
+                of: EvalConfig::persistence_in,
+                value: 0.5,
+                refused: ["1.5", "-0.1", "nan"],
+                range: "[0, 1]",
+                before: 0.0,
+            },
+        ];
+        for s in settings {
+            let (name, v) = (s.name, s.value);
+            let keys = [name.to_string(), format!("ground_{name}")];
+            let c = load(&[
+                format!("eval.{}={v}", keys[0]),
+                format!("eval.{}={}", keys[1], v / 2.0),
+            ])
             .unwrap();
-        eval.remove("spread");
-        eval.remove("ground_spread");
-        let older: TrainConfig = table.try_into().unwrap();
-        assert_eq!((older.eval.spread, older.eval.ground_spread), (1.0, 1.0));
+            assert_eq!((s.of)(&c.eval, crate::Space::Image), v, "{name}");
+            assert_eq!((s.of)(&c.eval, crate::Space::Ground), v / 2.0, "{name}");
+            for (key, bad) in keys.iter().cycle().zip(s.refused) {
+                let err = load(&[format!("eval.{key}={bad}")])
+                    .unwrap_err()
+                    .to_string();
+                assert!(
+                    err.contains(&format!("eval.{key} = ")) && err.contains(s.range),
+                    "{err}"
+                );
+            }
+            let mut table = toml::Table::try_from(TrainConfig::default()).unwrap();
+            let eval = table
+                .get_mut("eval")
+                .and_then(toml::Value::as_table_mut)
+                .unwrap();
+            for key in &keys {
+                eval.remove(key);
+            }
+            let older: TrainConfig = table.try_into().unwrap();
+            for space in [crate::Space::Image, crate::Space::Ground] {
+                assert_eq!((s.of)(&older.eval, space), s.before, "{name}");
+            }
+        }
     }
 
     #[test]

@@ -219,6 +219,7 @@ fn forecasts(
                 mirror: config.eval.mirror,
                 shrink: config.eval.shrink_in(space),
                 spread: config.eval.spread_in(space),
+                persistence: config.eval.persistence_in(space),
                 coords,
                 crops: background.as_deref().map(|background| CropSource {
                     images: &scene.images,

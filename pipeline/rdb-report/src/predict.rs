@@ -46,6 +46,9 @@ pub(crate) struct Predictor<'a> {
     /// The factor on B's standard deviations in its stochastic rollouts
     /// (`eval.spread`, or `eval.ground_spread` in metres).
     pub(crate) spread: f64,
+    /// How much of each sampled step's noise carries over from the step
+    /// before (`eval.persistence`, or `eval.ground_persistence` in metres).
+    pub(crate) persistence: f64,
     /// Where B's positions live and the frame it reads them in.
     pub(crate) coords: BCoords<'a>,
     /// The frames a B that reads the crop takes it from; `None` for the others.
@@ -455,6 +458,7 @@ impl Predictor<'_> {
             gauss: layout.warm_of_row.iter().map(|&r| warm_gauss[r]).collect(),
             last: layout.warm_of_row.iter().map(|&r| warm_last[r]).collect(),
             frames: layout.warm_of_row.iter().map(|&r| warm_frames[r]).collect(),
+            noise: vec![[0.0; 2]; layout.warm_of_row.len()],
             state: Some(self.copy(warm_state, &layout.warm_of_row)),
         })
     }
@@ -475,12 +479,15 @@ impl Predictor<'_> {
             let rows = layout.row_start[j]..layout.row_start[j + 1];
             let row_states = b.gauss[rows.clone()].iter().zip(&mut b.last[rows.clone()]);
             let row_states = row_states.zip(&b.frames[rows.clone()]);
-            for (((step, last), frame), path) in row_states.zip(&mut paths[rows]) {
+            let row_states = row_states.zip(&mut b.noise[rows.clone()]);
+            for ((((step, last), frame), noise), path) in row_states.zip(&mut paths[rows]) {
                 let Step { mu, sigma, rho } = *step;
                 let sigma = sigma.map(|s| s * self.spread);
                 let d = if ro.stochastic {
                     let rng = &mut rngs[ro.window];
-                    let (e1, e2) = (normal(rng), normal(rng));
+                    let fresh = [normal(rng), normal(rng)];
+                    let [e1, e2] = persisted(fresh, *noise, path.is_empty(), self.persistence);
+                    *noise = [e1, e2];
                     [
                         mu[0] + sigma[0] * e1,
                         mu[1] + sigma[1] * (rho * e1 + (1.0 - rho * rho).max(0.0).sqrt() * e2),
@@ -599,6 +606,8 @@ struct BState {
     gauss: Vec<Step>,
     last: Vec<[f64; 2]>,
     frames: Vec<AgentFrame>,
+    /// Each row's standard-normal noise of its last sampled step.
+    noise: Vec<[f64; 2]>,
     state: Option<LstmState<2>>,
 }
 
@@ -761,6 +770,17 @@ fn spread_about(mean: &[[f64; 2]], samples: &[Vec<[f64; 2]>]) -> Vec<Gaussian> {
         .collect()
 }
 
+/// A sampled step's standard-normal noise: `fresh` on the first step, then
+/// the first-order autoregression of `previous` with correlation `a` and
+/// unit variance, so that each step's marginal stays B's Gaussian.
+fn persisted(fresh: [f64; 2], previous: [f64; 2], first: bool, a: f64) -> [f64; 2] {
+    if first || a == 0.0 {
+        return fresh;
+    }
+    let keep = (1.0 - a * a).max(0.0).sqrt();
+    [0, 1].map(|i| a * previous[i] + keep * fresh[i])
+}
+
 /// D's mixture at the last of `t` steps, as a one-step output.
 pub(crate) fn last_step_of(out: &MdnOutput, t: usize) -> MdnOutput {
     MdnOutput {
@@ -859,6 +879,7 @@ mod tests {
                 mirror: Mirror::Off,
                 shrink: 0.0,
                 spread: 1.0,
+                persistence: 0.0,
                 coords: BCoords::IMAGE,
                 crops: None,
                 device: &device,
@@ -907,15 +928,15 @@ mod tests {
         }
 
         /// B(s)'s forecasts of `window`'s agents, four samples each, with
-        /// `eval.shrink` and `eval.spread` as given.
+        /// the prediction settings `tune` sets.
         fn predict(
             &self,
             (tracks, window): (&Tracks, &Window),
             frame: BFrame,
             mirror: Mirror,
-            (shrink, spread): (f64, f64),
+            tune: impl FnOnce(&mut Predictor<'_>),
         ) -> Vec<Forecast> {
-            let p = Predictor {
+            let mut p = Predictor {
                 d: &self.d,
                 b: &self.b,
                 inputs: BInputs::parse("s").unwrap(),
@@ -926,8 +947,9 @@ mod tests {
                 temperature: 0.21,
                 future_frames: false,
                 mirror,
-                shrink,
-                spread,
+                shrink: 0.0,
+                spread: 1.0,
+                persistence: 0.0,
                 coords: BCoords {
                     frame,
                     ground: None,
@@ -935,6 +957,7 @@ mod tests {
                 crops: None,
                 device: &self.device,
             };
+            tune(&mut p);
             p.predict(tracks, &[window], &[7]).unwrap().remove(0)
         }
     }
@@ -944,7 +967,7 @@ mod tests {
         let model = UntrainedBs::new();
         // Each walker walks straight along the rows, at column 0.3 or 0.4.
         let (tracks, window) = walkers(2);
-        let predict = |frame, mirror| model.predict((&tracks, &window), frame, mirror, (0.0, 1.0));
+        let predict = |frame, mirror| model.predict((&tracks, &window), frame, mirror, |_| {});
         let sideways = |f: &[Forecast]| -> f64 {
             (f.iter().zip([0.3, 0.4]))
                 .flat_map(|(a, col)| a.mean.iter().map(move |p| (p[1] - col).abs()))
@@ -977,12 +1000,9 @@ mod tests {
         let model = UntrainedBs::new();
         let (tracks, window) = walkers(2);
         let predict = |shrink| {
-            model.predict(
-                (&tracks, &window),
-                BFrame::Agent,
-                Mirror::Single,
-                (shrink, 1.0),
-            )
+            model.predict((&tracks, &window), BFrame::Agent, Mirror::Single, |p| {
+                p.shrink = shrink
+            })
         };
         let (own, half, cv) = (predict(0.0), predict(0.5), predict(1.0));
         for (k, a) in window.agents.iter().enumerate() {
@@ -1012,12 +1032,9 @@ mod tests {
         let model = UntrainedBs::new();
         let (tracks, window) = walkers(2);
         let predict = |spread| {
-            model.predict(
-                (&tracks, &window),
-                BFrame::Scene,
-                Mirror::Off,
-                (0.0, spread),
-            )
+            model.predict((&tracks, &window), BFrame::Scene, Mirror::Off, |p| {
+                p.spread = spread
+            })
         };
         let (own, wide) = (predict(1.0), predict(2.0));
         for (o, w) in own.iter().zip(&wide) {
@@ -1031,6 +1048,41 @@ mod tests {
                     assert!((d_wide - 2.0 * d_own).abs() < 1e-6 * d_own.abs().max(1e-3));
                 }
             }
+        }
+    }
+
+    #[test]
+    fn persisted_noise_keeps_unit_variance_and_carries_its_correlation() {
+        let model = UntrainedBs::new();
+        let (tracks, window) = walkers(2);
+        let predict = |a| {
+            model.predict((&tracks, &window), BFrame::Scene, Mirror::Off, |p| {
+                p.persistence = a
+            })
+        };
+        let (fresh, kept) = (predict(0.0), predict(0.8));
+        for (f, k) in fresh.iter().zip(&kept) {
+            assert_eq!(f.mean, k.mean);
+            // The first step is drawn afresh either way; the later ones differ.
+            assert!(f.samples.iter().zip(&k.samples).all(|(x, y)| x[0] == y[0]));
+            assert_ne!(f.samples, k.samples);
+        }
+        // Over many rollouts of twelve steps, the last step's noise has unit
+        // variance and correlation `a` with the step before.
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for a in [0.0, 0.5, 1.0] {
+            let (n, mut var, mut lag) = (20_000, 0.0, 0.0);
+            for _ in 0..n {
+                let mut e = [[0.0; 2]; 2];
+                for t in 0..12 {
+                    let fresh = [normal(&mut rng), normal(&mut rng)];
+                    e = [e[1], persisted(fresh, e[1], t == 0, a)];
+                }
+                var += e[1][1] * e[1][1] / n as f64;
+                lag += e[1][1] * e[0][1] / n as f64;
+            }
+            assert!((var - 1.0).abs() < 0.05, "{a}: variance {var}");
+            assert!((lag - a).abs() < 0.05, "{a}: lag-one correlation {lag}");
         }
     }
 

@@ -413,6 +413,7 @@ pub fn transfer(
             mirror: config.eval.mirror,
             shrink: config.eval.shrink_in(rdb_core::Space::Image),
             spread: config.eval.spread_in(rdb_core::Space::Image),
+            persistence: config.eval.persistence_in(rdb_core::Space::Image),
             coords: crate::predict::BCoords {
                 frame: plan.frame,
                 ground: None,
