@@ -816,34 +816,30 @@ impl TrainConfig {
                 config.b.validation
             )));
         }
-        for (key, v) in [
-            ("eval.shrink", config.eval.shrink),
-            ("eval.ground_shrink", config.eval.ground_shrink),
+        type Rule = (fn(f64) -> bool, &'static str);
+        let share: Rule = (
+            |v| (0.0..=1.0).contains(&v),
+            "a share in [0, 1] (0 keeps B's path, 1 is constant velocity)",
+        );
+        let correlation: Rule = (
+            |v| (0.0..=1.0).contains(&v),
+            "a correlation in [0, 1] (0 draws each step afresh, 1 once per rollout)",
+        );
+        let factor: Rule = (
+            |v| v > 0.0 && v <= 10.0,
+            "a factor in (0, 10] on B's standard deviations (1 keeps B's)",
+        );
+        let e = &config.eval;
+        for (key, v, (valid, rule)) in [
+            ("eval.shrink", e.shrink, share),
+            ("eval.ground_shrink", e.ground_shrink, share),
+            ("eval.persistence", e.persistence, correlation),
+            ("eval.ground_persistence", e.ground_persistence, correlation),
+            ("eval.spread", e.spread, factor),
+            ("eval.ground_spread", e.ground_spread, factor),
         ] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(Error::Config(format!(
-                    "{key} = {v}: must be a share in [0, 1] (0 keeps B's path, 1 is constant velocity)"
-                )));
-            }
-        }
-        for (key, v) in [
-            ("eval.persistence", config.eval.persistence),
-            ("eval.ground_persistence", config.eval.ground_persistence),
-        ] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(Error::Config(format!(
-                    "{key} = {v}: must be a correlation in [0, 1] (0 draws each step afresh, 1 once per rollout)"
-                )));
-            }
-        }
-        for (key, v) in [
-            ("eval.spread", config.eval.spread),
-            ("eval.ground_spread", config.eval.ground_spread),
-        ] {
-            if !(v > 0.0 && v <= 10.0) {
-                return Err(Error::Config(format!(
-                    "{key} = {v}: must be a factor in (0, 10] on B's standard deviations (1 keeps B's)"
-                )));
+            if !valid(v) {
+                return Err(Error::Config(format!("{key} = {v}: must be {rule}")));
             }
         }
         if !(config.b.rollout_weight >= 0.0 && config.b.rollout_weight.is_finite()) {
