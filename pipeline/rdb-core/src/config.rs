@@ -98,10 +98,13 @@ pub struct EvalConfig {
     /// autoregression with unit variance: 0 draws each step afresh (as B
     /// was trained, one step at a time), 1 keeps one draw for the whole
     /// rollout, so that an error of heading or pace persists as it does in
-    /// a walk. Each step's marginal Gaussian stays B's.
+    /// a walk. Each step's marginal Gaussian stays B's. 0 by default: on
+    /// held-out cameras no value moves the best of 20 by more than the
+    /// seed does (docs/experiments/28).
     #[serde(default)]
     pub persistence: f64,
-    /// `persistence` for the benchmark protocol's Bs (ground-plane metres).
+    /// `persistence` for the benchmark protocol's Bs (ground-plane metres),
+    /// 0 by default for the same reason.
     #[serde(default)]
     pub ground_persistence: f64,
 }
