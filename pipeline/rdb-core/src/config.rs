@@ -7,6 +7,20 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Error, Result};
 
+/// The most Bs of each kind `b.members` may train: each costs a B's training time.
+pub const MAX_MEMBERS: usize = 8;
+
+/// The name of `member` of the Bs named `base` (a training stage, or a
+/// model's name where its seeds are drawn): `base` for member 0, the B of
+/// `b.members = 1`; `base.1`, `base.2`, ... for the others.
+pub fn member_name(base: &str, member: usize) -> String {
+    if member == 0 {
+        base.to_string()
+    } else {
+        format!("{base}.{member}")
+    }
+}
+
 /// Every hyper-parameter of a training run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
@@ -314,6 +328,13 @@ pub struct BConfig {
     /// keeps the last epoch.
     #[serde(default)]
     pub validation: f64,
+    /// How many Bs of each kind train, each from its own draw of the
+    /// initial weights and batch order (member 0 is the B of `members = 1`);
+    /// the report pools them: their greedy paths averaged as the single
+    /// prediction, their samples taken in turn. A seed's drift is its own,
+    /// so averaging members cancels part of it (docs/experiments/23, 29).
+    #[serde(default = "BConfig::one")]
+    pub members: usize,
 }
 
 impl Default for TrainConfig {
@@ -387,6 +408,7 @@ impl Default for TrainConfig {
                 },
                 seq_len: BConfig::paper_seq_len(),
                 validation: 0.0,
+                members: 1,
             },
             ablations: vec![BInputs::S],
             eval: EvalConfig {
@@ -598,6 +620,10 @@ impl BConfig {
         1.0
     }
 
+    fn one() -> usize {
+        1
+    }
+
     fn agent_frame() -> crate::BFrame {
         crate::BFrame::Agent
     }
@@ -805,6 +831,12 @@ impl TrainConfig {
             return Err(Error::Config(format!(
                 "b.rollout = {}: must be fewer than b.seq_len = {} steps, so B observes at least one",
                 config.b.rollout, config.b.seq_len
+            )));
+        }
+        if !(1..=MAX_MEMBERS).contains(&config.b.members) {
+            return Err(Error::Config(format!(
+                "b.members = {}: must be from 1 to {MAX_MEMBERS} Bs of each kind",
+                config.b.members
             )));
         }
         if !(config.r.foreground_weight >= 0.0 && config.r.foreground_weight.is_finite()) {
@@ -1202,6 +1234,24 @@ mod tests {
         range: &'static str,
         /// What a config written before the setting existed predicted with.
         before: f64,
+    }
+
+    #[test]
+    fn members_count_from_one_to_the_most_and_an_older_config_trains_one() {
+        let load = |v: &str| TrainConfig::load(Task::Crowd, None, &[format!("b.members={v}")]);
+        assert_eq!(load("3").unwrap().b.members, 3);
+        for bad in ["0".to_string(), (MAX_MEMBERS + 1).to_string()] {
+            let err = load(&bad).unwrap_err().to_string();
+            assert!(err.contains(&format!("b.members = {bad}: ")), "{err}");
+        }
+        let mut table = toml::Table::try_from(TrainConfig::default()).unwrap();
+        let b = table
+            .get_mut("b")
+            .and_then(toml::Value::as_table_mut)
+            .unwrap();
+        b.remove("members");
+        let older: TrainConfig = table.try_into().unwrap();
+        assert_eq!(older.b.members, 1);
     }
 
     #[test]

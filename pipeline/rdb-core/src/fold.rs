@@ -72,7 +72,15 @@ pub enum Role {
         /// protocols) or ground-plane metres (the benchmark's).
         #[serde(default)]
         space: crate::Space,
+        /// Which of `b.members` Bs of this kind it is; left out of the
+        /// contract at 0, so folds written before members read the same.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        member: usize,
     },
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// One finished stage: where its weights are and how they were made.

@@ -31,7 +31,7 @@ pub mod topics;
 pub use agents::{AgentState, AgentStates};
 pub use atomic::{PARTIAL_PREFIX, publish_permissions, remove_partials, write_atomic};
 pub use color::agent_rgb;
-pub use config::{BInputs, DCondition, Mirror, Task, TrainConfig};
+pub use config::{BInputs, DCondition, Mirror, Task, TrainConfig, member_name};
 pub use crop::{CROP_FEATURES, CROP_HALF, CROP_SIDE, CROP_VERSION, agent_crop, mirror_crop};
 pub use error::{Error, Result};
 pub use fold::{Contract, FoldError, FoldFile};

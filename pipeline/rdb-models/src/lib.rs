@@ -35,7 +35,7 @@ pub use foreground::{
     reconstruction_error,
 };
 pub use r::{InfoVae, InfoVaeConfig, InfoVaeOutput};
-pub use trained::{FoldContract, TrainedFold};
+pub use trained::{FoldContract, TrainedFold, members_by_kind};
 
 /// A tensor that cannot be read back as the floats the pipeline expects.
 #[derive(Debug, thiserror::Error)]

@@ -18,21 +18,37 @@ pub struct TrainedFold {
     pub d: MdnRnn,
     /// Whether D reads noise in place of the agents (`D_unsup`).
     pub d_noise: bool,
-    /// B for `b.inputs` first, then each ablation variant, in normalised pixels.
-    pub b: Vec<(BInputs, AgentLstm)>,
+    /// B for `b.inputs` first, then each ablation variant, in normalised
+    /// pixels; each with its `b.members` Bs, member 0 first.
+    pub b: Vec<(BInputs, Vec<AgentLstm>)>,
     /// The same Bs trained in ground-plane metres for the benchmark
     /// protocol; empty where the fold has no benchmark split.
-    pub b_ground: Vec<(BInputs, AgentLstm)>,
+    pub b_ground: Vec<(BInputs, Vec<AgentLstm>)>,
 }
 
 impl TrainedFold {
     /// The Bs that predict in `space`.
-    pub fn bs(&self, space: Space) -> &[(BInputs, AgentLstm)] {
+    pub fn bs(&self, space: Space) -> &[(BInputs, Vec<AgentLstm>)] {
         match space {
             Space::Image => &self.b,
             Space::Ground => &self.b_ground,
         }
     }
+}
+
+/// `bs` (each B with its inputs, a kind's members in their order) as one
+/// entry per kind, in the order each kind first appears.
+pub fn members_by_kind(
+    bs: impl IntoIterator<Item = (BInputs, AgentLstm)>,
+) -> Vec<(BInputs, Vec<AgentLstm>)> {
+    let mut out: Vec<(BInputs, Vec<AgentLstm>)> = Vec::new();
+    for (inputs, b) in bs {
+        match out.iter_mut().find(|(i, _)| *i == inputs) {
+            Some((_, members)) => members.push(b),
+            None => out.push((inputs, vec![b])),
+        }
+    }
+    out
 }
 
 /// A contract file, read and checked against the settings asked for, with
@@ -75,13 +91,14 @@ impl FoldContract {
         })
     }
 
-    /// The contract's Bs in `space`, in training order.
-    fn bs_in(&self, space: Space) -> Result<Vec<(BInputs, AgentLstm)>, FoldError> {
-        self.file
-            .stages
-            .iter()
+    /// The contract's Bs in `space`, each kind in training order with its
+    /// members in theirs.
+    fn bs_in(&self, space: Space) -> Result<Vec<(BInputs, Vec<AgentLstm>)>, FoldError> {
+        let bs = (self.file.stages.iter())
             .filter_map(|e| match e.role {
-                Role::B { inputs, space: s } if s == space => Some((inputs, e)),
+                Role::B {
+                    inputs, space: s, ..
+                } if s == space => Some((inputs, e)),
                 _ => None,
             })
             .map(|(inputs, e)| {
@@ -90,7 +107,8 @@ impl FoldContract {
                     self.module::<AgentLstmConfig, _>(e, |c, d| c.init(d))?,
                 ))
             })
-            .collect()
+            .collect::<Result<Vec<_>, FoldError>>()?;
+        Ok(members_by_kind(bs))
     }
 
     fn entry(&self, role: Role) -> Result<&StageEntry, FoldError> {

@@ -29,7 +29,7 @@ use rdb_core::{BInputs, Contract, Space, TrainConfig};
 use rdb_eval::{
     Accumulator, AgentScore, AgentWindow, CvNoise, Forecast, Pick, Protocol, Window, WindowScore,
 };
-use rdb_models::{FoldContract, TrainedFold};
+use rdb_models::{AgentLstm, FoldContract, TrainedFold};
 
 pub use document::write_documents;
 pub use results::{FoldResults, SweepPoint};
@@ -181,22 +181,27 @@ fn forecasts(
     reporter: &dyn Reporter,
 ) -> Result<Vec<Vec<Forecast>>> {
     let with_agents = windows.iter().filter(|w| !w.agents.is_empty()).count();
-    reporter.predict_started(&scene.name, model.name(), with_agents);
+    let space = scene.protocol.space();
+    // A learned model predicts once per member.
+    let members: &[AgentLstm] = match model {
+        Model::Learned(inputs) => trained
+            .bs(space)
+            .iter()
+            .find(|(i, _)| *i == inputs)
+            .map(|(_, members)| &members[..])
+            .ok_or_else(|| {
+                Error::Model(format!(
+                    "{}: no B trained with inputs {} in {space:?} space (a fold trained before the benchmark's Bs in metres: `just train`)",
+                    scene.name,
+                    inputs.label()
+                ))
+            })?,
+        _ => &[],
+    };
+    let calls = with_agents * members.len().max(1);
+    reporter.predict_started(&scene.name, model.name(), calls);
     let out = match model {
         Model::Learned(inputs) => {
-            let space = scene.protocol.space();
-            let b = trained
-                .bs(space)
-                .iter()
-                .find(|(i, _)| *i == inputs)
-                .map(|(_, b)| b)
-                .ok_or_else(|| {
-                    Error::Model(format!(
-                        "{}: no B trained with inputs {} in {space:?} space (a fold trained before the benchmark's Bs in metres: `just train`)",
-                        scene.name,
-                        inputs.label()
-                    ))
-                })?;
             let coords = BCoords {
                 frame: config.b.frame_in(space),
                 ground: match space {
@@ -208,7 +213,7 @@ fn forecasts(
             let background = inputs.crop.then(|| rdb_models::background(&scene.images));
             let p = Predictor {
                 d: &trained.d,
-                b,
+                b: &members[0],
                 inputs,
                 latents: &scene.latents,
                 max_agents: config.max_agents,
@@ -227,7 +232,15 @@ fn forecasts(
                 }),
                 device: &device,
             };
-            learned_forecasts(scene, windows, &p, config.seed, model.name(), reporter)?
+            pooled_forecasts(
+                scene,
+                windows,
+                &p,
+                members,
+                config.seed,
+                model.name(),
+                reporter,
+            )?
         }
         Model::ConstVel => baseline_forecasts(windows, rdb_eval::constant_velocity),
         Model::Linear => baseline_forecasts(windows, rdb_eval::linear_fit),
@@ -259,6 +272,57 @@ fn baseline_forecasts(
         .iter()
         .map(|w| w.agents.iter().map(|a| baseline(a, w.steps)).collect())
         .collect()
+}
+
+/// Predicts every window of `scene` with `p` for each of `members` (a kind
+/// of B's `b.members` Bs; `p` reads the first) and pools them, agent by
+/// agent ([`predict::pooled`]). Each member draws its share of the samples
+/// from seeds of its own (member 0 those of a single B), so one member
+/// gives exactly a single B's forecasts.
+fn pooled_forecasts(
+    scene: &EvalScene,
+    windows: &[Window],
+    p: &Predictor,
+    members: &[AgentLstm],
+    seed: u64,
+    model: &str,
+    reporter: &dyn Reporter,
+) -> Result<Vec<Vec<Forecast>>> {
+    if members.len() < 2 {
+        return learned_forecasts(scene, windows, p, seed, model, reporter);
+    }
+    let share = p.samples.div_ceil(members.len());
+    let mut each = Vec::new();
+    for (m, b) in members.iter().enumerate() {
+        let member = Predictor {
+            b,
+            samples: share,
+            ..*p
+        };
+        let name = rdb_core::member_name(model, m);
+        each.push(learned_forecasts(
+            scene, windows, &member, seed, &name, reporter,
+        )?);
+    }
+    let mut out: Vec<Vec<Vec<Forecast>>> = windows
+        .iter()
+        .map(|w| vec![Vec::new(); w.agents.len()])
+        .collect();
+    for member in each {
+        for (window, forecasts) in out.iter_mut().zip(member) {
+            for (agent, f) in window.iter_mut().zip(forecasts) {
+                agent.push(f);
+            }
+        }
+    }
+    Ok(out
+        .into_iter()
+        .map(|w| {
+            w.into_iter()
+                .map(|agent| predict::pooled(agent, p.samples))
+                .collect()
+        })
+        .collect())
 }
 
 /// Predicts every window of `scene` with one learned predictor, batches of

@@ -261,8 +261,8 @@ impl Predictor<'_> {
             .collect())
     }
 
-    /// [`Self::predict`]'s paths before the shrink, without Gaussians: each
-    /// agent's own, or averaged with its mirror image's as `eval.mirror` says.
+    /// [`Self::predict`]'s paths before the shrink: each agent's own, or
+    /// averaged with its mirror image's as `eval.mirror` says.
     fn mirrored(
         &self,
         tracks: &Tracks,
@@ -710,22 +710,46 @@ impl Layout {
 /// taken in turn (the first is `a`'s first), as many as `a` has; `a`'s own
 /// when `b` has none (`eval.mirror = "single"`).
 fn halves(a: Forecast, b: Forecast) -> Forecast {
-    let mean: Vec<[f64; 2]> = (a.mean.iter().zip(&b.mean))
-        .map(|(p, q)| [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0])
+    let n = a.samples.len();
+    pooled(vec![a, b], n)
+}
+
+/// One agent's forecast from several of its forecasts (Bs of one kind, or a
+/// B and its mirror image): the mean of their single predictions, `samples`
+/// of their samples taken in turn (the first forecast's first, then the
+/// second's first, ...; those with fewer drop out), and the Gaussians of
+/// that pool about that mean.
+pub(crate) fn pooled(forecasts: Vec<Forecast>, samples: usize) -> Forecast {
+    let n = forecasts.len().max(1) as f64;
+    let steps = forecasts.first().map_or(0, |f| f.mean.len());
+    let mean: Vec<[f64; 2]> = (0..steps)
+        .map(|k| {
+            let sum = (forecasts.iter())
+                .fold([0.0; 2], |s, f| [s[0] + f.mean[k][0], s[1] + f.mean[k][1]]);
+            [sum[0] / n, sum[1] / n]
+        })
         .collect();
-    let samples: Vec<Vec<[f64; 2]>> = if b.samples.is_empty() {
-        a.samples
-    } else {
-        let n = a.samples.len();
-        (a.samples.into_iter().zip(b.samples))
-            .flat_map(|(p, q)| [p, q])
-            .take(n)
-            .collect()
-    };
+    let mut queues: Vec<_> = forecasts
+        .into_iter()
+        .map(|f| f.samples.into_iter())
+        .collect();
+    let mut pool = Vec::with_capacity(samples);
+    while pool.len() < samples {
+        let before = pool.len();
+        pool.extend(
+            queues
+                .iter_mut()
+                .filter_map(Iterator::next)
+                .take(samples - before),
+        );
+        if pool.len() == before {
+            break;
+        }
+    }
     Forecast {
-        samples,
+        gaussians: spread_about(&mean, &pool),
+        samples: pool,
         mean,
-        gaussians: Vec::new(),
     }
 }
 
@@ -1084,6 +1108,32 @@ mod tests {
             assert!((var - 1.0).abs() < 0.05, "{a}: variance {var}");
             assert!((lag - a).abs() < 0.05, "{a}: lag-one correlation {lag}");
         }
+    }
+
+    #[test]
+    fn pooled_forecasts_average_the_single_predictions_and_take_the_samples_in_turn() {
+        let forecast = |x: f64, samples: usize| Forecast {
+            samples: (0..samples).map(|s| vec![[x, s as f64]; 2]).collect(),
+            mean: vec![[x, 0.0], [2.0 * x, 0.0]],
+            gaussians: Vec::new(),
+        };
+        let f = pooled(vec![forecast(1.0, 3), forecast(3.0, 3)], 5);
+        assert_eq!(f.mean, [[2.0, 0.0], [4.0, 0.0]]);
+        let firsts: Vec<[f64; 2]> = f.samples.iter().map(|s| s[0]).collect();
+        assert_eq!(
+            firsts,
+            [[1.0, 0.0], [3.0, 0.0], [1.0, 1.0], [3.0, 1.0], [1.0, 2.0]]
+        );
+        assert_eq!(f.gaussians, spread_about(&f.mean, &f.samples));
+        // One with fewer samples drops out; one alone is itself.
+        let short = pooled(vec![forecast(1.0, 3), forecast(3.0, 1)], 4);
+        assert_eq!(short.samples.len(), 4);
+        assert_eq!(short.samples[3][0], [1.0, 2.0]);
+        let alone = pooled(vec![forecast(1.0, 3)], 3);
+        assert_eq!(
+            (alone.mean, alone.samples),
+            (forecast(1.0, 3).mean, forecast(1.0, 3).samples)
+        );
     }
 
     #[test]

@@ -171,7 +171,8 @@ impl TransferResults {
 
 /// The modules one row predicts with, and the R whose latents it reads.
 struct RowModules<'a> {
-    b: &'a AgentLstm,
+    /// The row's `b.members` Bs.
+    b: &'a [AgentLstm],
     inputs: BInputs,
     /// The frame that B was trained in (its task's `b.frame`).
     frame: BFrame,
@@ -193,11 +194,12 @@ enum Which {
 const S: BInputs = BInputs::S;
 const SLH: BInputs = BInputs::SLH;
 
-fn b_of(fold: &TrainedFold, inputs: BInputs, task: Task) -> Result<&AgentLstm> {
+/// The `b.members` Bs of `fold` that read `inputs`.
+fn b_of(fold: &TrainedFold, inputs: BInputs, task: Task) -> Result<&[AgentLstm]> {
     fold.b
         .iter()
         .find(|(i, _)| *i == inputs)
-        .map(|(_, b)| b)
+        .map(|(_, members)| &members[..])
         .ok_or_else(|| {
             Error::Model(format!(
                 "the {task} fold has no B with inputs {} (b.inputs or ablations must include it)",
@@ -303,7 +305,7 @@ pub fn transfer(
     for row in TransferRow::ALL.into_iter().filter(|r| rows.contains(r)) {
         let plan = match row {
             TransferRow::Random => RowModules {
-                b: &random_b,
+                b: std::slice::from_ref(&random_b),
                 inputs: S,
                 frame: target.config.b.frame,
                 d: &tgt.d,
@@ -402,7 +404,7 @@ pub fn transfer(
         let row = row.name();
         let p = Predictor {
             d: plan.d,
-            b: plan.b,
+            b: &plan.b[0],
             inputs: plan.inputs,
             latents: latents.get(&(plan.r as u8)).unwrap_or(&scene.latents),
             max_agents: plan.max_agents,
@@ -428,8 +430,8 @@ pub fn transfer(
             device: &device,
         };
         let with_agents = windows.iter().filter(|w| !w.agents.is_empty()).count();
-        reporter.predict_started(&scene.name, row, with_agents);
-        let f = crate::learned_forecasts(&scene, &windows, &p, config.seed, row, reporter)?;
+        reporter.predict_started(&scene.name, row, with_agents * plan.b.len());
+        let f = crate::pooled_forecasts(&scene, &windows, &p, plan.b, config.seed, row, reporter)?;
         reporter.predict_done();
         for (variant, pick) in crate::variants_of(row, true, samples) {
             for &h in protocol.horizons() {

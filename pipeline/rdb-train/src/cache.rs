@@ -146,7 +146,7 @@ impl StageKey<'_> {
 
 /// One stage to run.
 pub(crate) struct Stage<'a> {
-    pub(crate) name: &'static str,
+    pub(crate) name: String,
     pub(crate) key: String,
     /// The keys of the stages it consumes, as its key names them.
     pub(crate) upstream: Vec<String>,
@@ -255,7 +255,7 @@ fn lock(stage: &Stage) -> Result<std::fs::File> {
     match file.try_lock() {
         Ok(()) => {}
         Err(std::fs::TryLockError::WouldBlock) => {
-            stage.reporter.stage_waiting(stage.name, &path);
+            stage.reporter.stage_waiting(&stage.name, &path);
             file.lock().map_err(io("lock", &path))?;
         }
         Err(std::fs::TryLockError::Error(e)) => return Err(io("lock", &path)(e)),
@@ -285,7 +285,7 @@ pub(crate) fn run<M: Module>(
     let mut state = read_state(&stage.dir)
         .filter(|s| s.key == stage.key && s.epochs == stage.epochs && s.epochs_done <= s.epochs)
         .unwrap_or(StageState {
-            stage: stage.name.to_string(),
+            stage: stage.name.clone(),
             key: stage.key.clone(),
             epochs: stage.epochs,
             epochs_done: 0,
@@ -315,7 +315,7 @@ pub(crate) fn run<M: Module>(
     }
     stage
         .reporter
-        .stage_started(stage.name, stage.epochs, stage.batches, done);
+        .stage_started(&stage.name, stage.epochs, stage.batches, done);
     for e in done..stage.epochs {
         let (trained, loss) = epoch(model, &mut optim, e)?;
         model = trained;
@@ -339,7 +339,7 @@ pub(crate) fn run<M: Module>(
                 std::fs::remove_dir_all(&folder).map_err(io("remove", &folder))?;
             }
         }
-        stage.reporter.epoch_done(stage.name, e, loss.train);
+        stage.reporter.epoch_done(&stage.name, e, loss.train);
     }
     // A stage of no epochs hands on the weights it started from; they get a
     // record all the same, so that every stage's final weights are a file.
@@ -358,7 +358,7 @@ pub(crate) fn run<M: Module>(
         None => rdb_models::weights_sha256(&model),
     };
     let report = StageReport {
-        stage: stage.name.to_string(),
+        stage: stage.name.clone(),
         outcome,
         key: stage.key.clone(),
         dir: stage.dir.clone(),
@@ -430,7 +430,7 @@ mod tests {
         let waits = Waits(AtomicUsize::new(0));
         let key = "0".repeat(64);
         let stage = Stage {
-            name: "b",
+            name: "b".to_string(),
             dir: Stage::dir_for(root.path(), "fold", "b", &key),
             key,
             upstream: Vec::new(),

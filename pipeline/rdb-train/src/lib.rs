@@ -19,7 +19,7 @@ use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::prelude::*;
 use rdb_core::fold::{Contract, FOLD_FILE_VERSION, FoldFile, Role, StageEntry, TableHashes};
 use rdb_core::plan::{Unit, UnitKind};
-use rdb_core::{BInputs, Protocol, SceneTables, Space, TrainConfig};
+use rdb_core::{BInputs, Protocol, SceneTables, Space, TrainConfig, member_name};
 use rdb_models::feed::{b_config, d_config, r_config, seed_init};
 use rdb_models::{AgentLstm, InfoVae, MdnRnn, TrainedFold, encode_all};
 
@@ -279,12 +279,10 @@ fn train(
     })
 }
 
-/// The Bs of `bs` in `space`, in training order.
-fn bs_in(bs: &[(BInputs, Space, AgentLstm)], space: Space) -> Vec<(BInputs, AgentLstm)> {
-    bs.iter()
-        .filter(|(_, s, _)| *s == space)
-        .map(|(i, _, b)| (*i, b.clone()))
-        .collect()
+/// The Bs of `bs` in `space`, each kind in training order with its members.
+fn bs_in(bs: &[TrainedB], space: Space) -> Vec<(BInputs, Vec<AgentLstm>)> {
+    let of_space = bs.iter().filter(|(_, s, _, _)| *s == space);
+    rdb_models::members_by_kind(of_space.map(|(inputs, _, _, b)| (*inputs, b.clone())))
 }
 
 /// The fold's training stages as units of work, in training order (what
@@ -462,10 +460,11 @@ struct DPlan<'a> {
     windows: Vec<data::Window>,
 }
 
-/// One B to train: its inputs, its space and its stage.
+/// One B to train: its inputs, its space, which of `b.members` it is, and its stage.
 struct BPlan<'a> {
     inputs: BInputs,
     space: Space,
+    member: usize,
     stage: cache::Stage<'a>,
 }
 
@@ -487,8 +486,8 @@ impl BJob<'_> {
     }
 }
 
-/// A trained B: its inputs, its space and the module.
-type TrainedB = (BInputs, Space, AgentLstm);
+/// A trained B: its inputs, its space, its member and the module.
+type TrainedB = (BInputs, Space, usize, AgentLstm);
 
 /// What the Bs that read R or D take from them: R (which encodes the
 /// benchmark split), the frozen D and R's latents of the training scenes.
@@ -559,14 +558,14 @@ impl<'a> FoldRun<'a> {
     /// The cached step named `name` (its folder's prefix) under `key`.
     fn stage(
         &self,
-        name: &'static str,
+        name: &str,
         key: &cache::StageKey,
         epochs: usize,
         batches: usize,
     ) -> cache::Stage<'a> {
         let hash = key.hash();
         cache::Stage {
-            name,
+            name: name.to_string(),
             dir: cache::Stage::dir_for(&self.paths.checkpoints, self.fold, name, &hash),
             key: hash,
             upstream: key.upstream.iter().map(|k| (*k).to_string()).collect(),
@@ -790,9 +789,15 @@ impl<'a> FoldRun<'a> {
             &Space::ALL
         };
         let mut plans = Vec::new();
-        for &space in spaces {
-            for (i, &inputs) in variants.iter().enumerate() {
-                let settings = b_settings(&config.b, inputs, space);
+        let kinds = spaces.iter().flat_map(|&space| {
+            variants
+                .iter()
+                .enumerate()
+                .map(move |(i, &v)| (space, i, v))
+        });
+        for (space, i, inputs) in kinds {
+            for member in 0..config.b.members {
+                let settings = b_settings(&config.b, inputs, space, member);
                 let tables = match space {
                     Space::Image if inputs.crop => &image_frames,
                     Space::Image => &image,
@@ -812,12 +817,13 @@ impl<'a> FoldRun<'a> {
                     &[]
                 };
                 let key = Stage::B.key(config.seed, settings, upstream, tables);
-                let name = b_stage_name(i, inputs, space);
+                let name = member_name(b_stage_name(i, inputs, space), member);
                 // Batches are known once B's windows are: see `b_jobs`.
-                let stage = self.stage(name, &key, config.b.optim.epochs, 0);
+                let stage = self.stage(&name, &key, config.b.optim.epochs, 0);
                 plans.push(BPlan {
                     inputs,
                     space,
+                    member,
                     stage,
                 });
             }
@@ -972,10 +978,14 @@ impl<'a> FoldRun<'a> {
         let mut bs = Vec::new();
         for (_, t) in trained {
             match t {
-                Ok((inputs, space, b, report)) => {
-                    let role = Role::B { inputs, space };
+                Ok(((inputs, space, member, b), report)) => {
+                    let role = Role::B {
+                        inputs,
+                        space,
+                        member,
+                    };
                     reports.push((role, json(&b_config(self.config, inputs)), report));
-                    bs.push((inputs, space, b));
+                    bs.push((inputs, space, member, b));
                 }
                 Err(e) => return (value, Err(e)),
             }
@@ -1005,7 +1015,9 @@ impl<'a> FoldRun<'a> {
             let sets = Arc::clone(&sets[usize::from(plan.space == Space::Ground)]);
             let trained = sets.train.iter().filter(|w| w.has_agents()).count();
             plan.stage.batches = stages::batches(trained, config.b.optim.batch);
-            let init = stages::seeded(&self.device, config.seed, Stage::B.name(), || {
+            // Every kind of B starts from the same draw; each member from its own.
+            let draw = member_name(Stage::B.name(), plan.member);
+            let init = stages::seeded(&self.device, config.seed, &draw, || {
                 b_config(config, plan.inputs).init(&self.device)
             });
             BJob {
@@ -1019,7 +1031,7 @@ impl<'a> FoldRun<'a> {
     }
 
     /// Trains the B of `job`.
-    fn fit_b(&self, job: BJob) -> (usize, Result<(BInputs, Space, AgentLstm, StageReport)>) {
+    fn fit_b(&self, job: BJob) -> (usize, Result<(TrainedB, StageReport)>) {
         let BJob {
             index,
             plan,
@@ -1032,7 +1044,8 @@ impl<'a> FoldRun<'a> {
         let run = self.run(&plan.stage, Stage::B);
         let view = stages::BView::of(b, plan.space);
         let trained = stages::fit_b(&run, b, optimizer, init, &sets, plan.inputs, view);
-        let trained = trained.map(|(m, report)| (plan.inputs, plan.space, m.valid(), report));
+        let trained =
+            trained.map(|(m, report)| ((plan.inputs, plan.space, plan.member, m.valid()), report));
         (index, trained)
     }
 
@@ -1219,11 +1232,21 @@ fn is_off(name: &str, value: &serde_json::Value) -> bool {
 /// The settings that key the B reading `inputs` in `space`: `b` as it
 /// trains there (`BConfig::in_space`), the crop's version if it reads the
 /// crop, and the space if it is not the paper protocol's.
-fn b_settings(b: &rdb_core::config::BConfig, inputs: BInputs, space: Space) -> serde_json::Value {
+fn b_settings(
+    b: &rdb_core::config::BConfig,
+    inputs: BInputs,
+    space: Space,
+    member: usize,
+) -> serde_json::Value {
     let mut settings = serde_json::json!({ "b": b.for_inputs(inputs).in_space(space) });
-    // `in_space` moved the space's schedule into `schedule`.
+    // `in_space` moved the space's schedule into `schedule`; how many
+    // members train does not change any one of them.
     if let Some(b) = settings["b"].as_object_mut() {
         b.remove("ground_schedule");
+        b.remove("members");
+    }
+    if member > 0 {
+        settings["member"] = serde_json::json!(member);
     }
     if inputs.crop {
         settings["crop"] = serde_json::json!(rdb_core::CROP_VERSION);
@@ -1303,7 +1326,8 @@ pub struct BScores {
 /// adapted R's latents of the true frames, D run on them, the true
 /// positions. On the test scene it is B's training loss on data B never
 /// saw, so the gap between the two is over-fitting, apart from the
-/// rollout. One `(stage, scores)` per B, named as the training stages.
+/// rollout. One `(stage, scores)` per kind of B (its member 0), named as
+/// the training stages.
 pub fn test_scores(
     scene: &str,
     config: &TrainConfig,
@@ -1338,7 +1362,8 @@ pub fn test_scores(
         .b
         .iter()
         .enumerate()
-        .map(|(i, (inputs, b))| {
+        .map(|(i, (inputs, members))| {
+            let b = &members[0];
             let scores = stages::b_scores(b, &windows, *inputs, view, config.b.seq_len, &device)?;
             Ok((b_stage_name(i, *inputs, Space::Image), scores))
         })
@@ -1426,7 +1451,7 @@ mod tests {
                 .b
         };
         let key = |b: &rdb_core::config::BConfig, space| {
-            Stage::B.key(1, b_settings(b, BInputs::S, space), &[], &[])
+            Stage::B.key(1, b_settings(b, BInputs::S, space, 0), &[], &[])
         };
         let hash = |b, space| key(b, space).hash();
         let default = load(&[]);
@@ -1448,6 +1473,33 @@ mod tests {
                 .get("schedule")
                 .is_none()
         );
+    }
+
+    #[test]
+    fn member_zero_keeps_the_key_of_a_single_b_and_each_other_member_has_its_own() {
+        let load = |members: usize| {
+            let set = [format!("b.members={members}")];
+            TrainConfig::load(rdb_core::Task::Crowd, None, &set)
+                .unwrap()
+                .b
+        };
+        let hash = |b: &rdb_core::config::BConfig, member| {
+            Stage::B
+                .key(
+                    1,
+                    b_settings(b, BInputs::S, Space::Ground, member),
+                    &[],
+                    &[],
+                )
+                .hash()
+        };
+        let (one, three) = (load(1), load(3));
+        let single = hash(&one, 0);
+        assert_eq!(single, hash(&three, 0));
+        let others = [hash(&three, 1), hash(&three, 2)];
+        assert!(others.iter().all(|h| *h != single));
+        assert_ne!(others[0], others[1]);
+        assert_eq!(rdb_core::member_name("b_ground", 2), "b_ground.2");
     }
 
     #[test]

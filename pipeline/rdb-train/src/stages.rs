@@ -193,7 +193,7 @@ fn epoch<M: Module>(
     n: usize,
     loss: impl Fn(&M, &[usize]) -> Result<Tensor<1>>,
 ) -> Result<(M, EpochLoss)> {
-    let s = epoch_seed(ctx.seed, ctx.stage.name, e);
+    let s = epoch_seed(ctx.seed, &ctx.stage.name, e);
     let mut generator = Some(GENERATOR.lock().unwrap_or_else(|e| e.into_inner()));
     ctx.device.seed(s);
     let mut sum = 0.0;
@@ -202,9 +202,9 @@ fn epoch<M: Module>(
         let l = loss(&m, chunk)?;
         // Every parameter exists now.
         generator.take();
-        let v = finite(ctx.stage.name, e, b, &l)?;
+        let v = finite(&ctx.stage.name, e, b, &l)?;
         sum += v;
-        ctx.stage.reporter.batch_done(ctx.stage.name, e, v);
+        ctx.stage.reporter.batch_done(&ctx.stage.name, e, v);
         let grads = GradientsParams::from_grads(l.backward(), &m);
         let step = e * per_epoch + b;
         let lr = optim
@@ -554,7 +554,7 @@ pub(crate) fn fit_b(
         if usable.is_empty() {
             return Err(Error::Data("no agents in the training windows".to_string()));
         }
-        let augments = Augment::epoch(ctx.seed, ctx.stage.name, config, view.space, e)
+        let augments = Augment::epoch(ctx.seed, &ctx.stage.name, config, view.space, e)
             .take(usable.len())
             .collect::<Vec<_>>();
         let (m, loss) = epoch(ctx, &config.optim, m, o, e, usable.len(), |m, chunk| {
