@@ -11,12 +11,17 @@ use serde_json::Value;
 use super::train::{TINY, fixture, train_args_with};
 use super::{fails, ok, s};
 
-/// TINY with B's ablation variants of Table II, B(s, c), and a small evaluation.
+/// TINY with B's ablation variants of Table II, B(s, c), two Bs of each
+/// kind (so every prediction checked below is two members' pool), and a
+/// small evaluation.
 fn config(dir: &Path) -> PathBuf {
-    let text = TINY.replace(
-        "ablations = []\n",
-        "ablations = [\"s\", \"s,l\", \"s,h\", \"s,c\"]\n",
-    ) + "[eval]\nsamples = 4\ntemperature = 0.21\ntemperature_sweep = [0.21, 1.0]\nsweep_stride = 8\n";
+    let text = TINY
+        .replace(
+            "ablations = []\n",
+            "ablations = [\"s\", \"s,l\", \"s,h\", \"s,c\"]\n",
+        )
+        .replace("[b]\n", "[b]\nmembers = 2\n")
+        + "[eval]\nsamples = 4\ntemperature = 0.21\ntemperature_sweep = [0.21, 1.0]\nsweep_stride = 8\n";
     let path = dir.join("report.toml");
     std::fs::write(&path, text).unwrap();
     path
@@ -283,7 +288,7 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
     let m = read_json(&run.join("metrics.json"));
     // The benchmark's Bs trained in metres on the other benchmark log, zara02's.
     let fold = read_json(&contract);
-    let spaces: Vec<(&str, &str)> = fold["stages"]
+    let spaces: Vec<(&str, &str, u64)> = fold["stages"]
         .as_array()
         .unwrap()
         .iter()
@@ -292,6 +297,7 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
             (
                 s["stage"].as_str().unwrap(),
                 s["role"]["space"].as_str().unwrap(),
+                s["role"]["member"].as_u64().unwrap_or(0),
             )
         })
         .collect();
@@ -303,10 +309,12 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
         ("b_s_c", "image"),
         ("b_s_c_ground", "ground"),
     ] {
-        assert!(
-            spaces.contains(&(stage, space)),
-            "{stage} in {space}: {spaces:?}"
-        );
+        for (name, member) in [(stage.to_string(), 0), (format!("{stage}.1"), 1)] {
+            assert!(
+                spaces.contains(&(name.as_str(), space, member)),
+                "{name} in {space}: {spaces:?}"
+            );
+        }
     }
     assert!(
         fold["tables"].get("zara02_bench").is_some()

@@ -303,6 +303,13 @@ fn train_caches_retrains_downstream_and_repeats_its_weights() {
         );
     }
 
+    // A second B of each kind reuses the first (the B of one member) and
+    // trains from a draw of its own.
+    let out = train(&tables, &ck, &["--set", "b.members=2"]);
+    assert_eq!(outcomes(&out), ["cached"; 4], "{out}");
+    assert_eq!(outcome(&out, "b.1"), "trained", "{out}");
+    assert!(final_weights(&ck, "b.1") != final_weights(&ck, "b"));
+
     // B(s) reads neither R nor D, so it needs neither trained: alone in a
     // new folder it trains first, to the weights it had beside D above.
     let ck3 = tmp.path().join("ck3");
