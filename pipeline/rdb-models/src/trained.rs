@@ -34,6 +34,12 @@ impl TrainedFold {
             Space::Ground => &self.b_ground,
         }
     }
+
+    /// The `b.members` Bs that read `inputs` in `space`, if that kind trained.
+    pub fn members(&self, space: Space, inputs: BInputs) -> Option<&[AgentLstm]> {
+        let kind = self.bs(space).iter().find(|(i, _)| *i == inputs);
+        kind.map(|(_, members)| &members[..])
+    }
 }
 
 /// `bs` (each B with its inputs, a kind's members in their order) as one

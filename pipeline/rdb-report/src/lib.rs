@@ -184,12 +184,7 @@ fn forecasts(
     let space = scene.protocol.space();
     // A learned model predicts once per member.
     let members: &[AgentLstm] = match model {
-        Model::Learned(inputs) => trained
-            .bs(space)
-            .iter()
-            .find(|(i, _)| *i == inputs)
-            .map(|(_, members)| &members[..])
-            .ok_or_else(|| {
+        Model::Learned(inputs) => trained.members(space, inputs).ok_or_else(|| {
                 Error::Model(format!(
                     "{}: no B trained with inputs {} in {space:?} space (a fold trained before the benchmark's Bs in metres: `just train`)",
                     scene.name,

@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
-use rdb_core::{BFrame, BInputs, Contract, DCondition, Task, TrainConfig};
+use rdb_core::{BFrame, BInputs, Contract, DCondition, Space, Task, TrainConfig};
 use rdb_eval::{Accumulator, Forecast, ModelScores, Protocol};
 use rdb_models::{AgentLstm, MdnRnn};
 use rdb_models::{FoldContract, TrainedFold};
@@ -196,16 +196,12 @@ const SLH: BInputs = BInputs::SLH;
 
 /// The `b.members` Bs of `fold` that read `inputs`.
 fn b_of(fold: &TrainedFold, inputs: BInputs, task: Task) -> Result<&[AgentLstm]> {
-    fold.b
-        .iter()
-        .find(|(i, _)| *i == inputs)
-        .map(|(_, members)| &members[..])
-        .ok_or_else(|| {
-            Error::Model(format!(
-                "the {task} fold has no B with inputs {} (b.inputs or ablations must include it)",
-                inputs.label()
-            ))
-        })
+    fold.members(Space::Image, inputs).ok_or_else(|| {
+        Error::Model(format!(
+            "the {task} fold has no B with inputs {} (b.inputs or ablations must include it)",
+            inputs.label()
+        ))
+    })
 }
 
 fn trained(what: Option<&TrainedFold>, row: impl std::fmt::Display) -> Result<&TrainedFold> {
@@ -413,9 +409,9 @@ pub fn transfer(
             temperature: config.eval.temperature,
             future_frames: config.eval.future_frames,
             mirror: config.eval.mirror,
-            shrink: config.eval.shrink_in(rdb_core::Space::Image),
-            spread: config.eval.spread_in(rdb_core::Space::Image),
-            persistence: config.eval.persistence_in(rdb_core::Space::Image),
+            shrink: config.eval.shrink_in(Space::Image),
+            spread: config.eval.spread_in(Space::Image),
+            persistence: config.eval.persistence_in(Space::Image),
             coords: crate::predict::BCoords {
                 frame: plan.frame,
                 ground: None,
