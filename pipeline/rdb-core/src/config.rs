@@ -264,9 +264,15 @@ pub struct BConfig {
     /// correction (constant velocity when the head outputs zero).
     #[serde(default)]
     pub residual: bool,
-    /// Probability of dropping each element of B's scene vector in training.
+    /// Probability of dropping each element of B's scene vector in training,
+    /// for the paper protocol's Bs (normalised pixels).
     #[serde(default)]
     pub scene_dropout: f64,
+    /// The same probability for the benchmark protocol's Bs (ground-plane
+    /// metres); unset, `b.scene_dropout` (as every config written before
+    /// this setting trained them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground_scene_dropout: Option<f64>,
     /// Whether B standardises its scene embedding before the ReLU, so that
     /// the embedding cannot go silent.
     #[serde(default)]
@@ -390,6 +396,7 @@ impl Default for TrainConfig {
                 hidden: 128,
                 residual: false,
                 scene_dropout: 0.0,
+                ground_scene_dropout: None,
                 scene_norm: false,
                 relative: false,
                 rollout: 4,
@@ -655,12 +662,24 @@ impl BConfig {
         }
     }
 
+    /// The probability of dropping each element of the scene vector of
+    /// the Bs that train in `space`.
+    pub fn scene_dropout_in(&self, space: crate::Space) -> f64 {
+        match space {
+            crate::Space::Image => self.scene_dropout,
+            crate::Space::Ground => self.ground_scene_dropout.unwrap_or(self.scene_dropout),
+        }
+    }
+
     /// The settings as a B of `space` trains with them: its schedule in
-    /// `optim` (`ground_schedule` then says nothing more), and `flip` only
-    /// where it takes effect.
+    /// `optim` and its dropout in `scene_dropout` (`ground_schedule` and
+    /// `ground_scene_dropout` then say nothing more), and `flip` only where
+    /// it takes effect.
     pub fn in_space(&self, space: crate::Space) -> Self {
         let mut b = self.clone();
         b.optim.schedule = self.schedule_in(space);
+        b.scene_dropout = self.scene_dropout_in(space);
+        b.ground_scene_dropout = None;
         b.flip = self.flips_in(space);
         b
     }
@@ -673,6 +692,7 @@ impl BConfig {
         Self {
             inputs,
             scene_dropout: if scene { self.scene_dropout } else { 0.0 },
+            ground_scene_dropout: self.ground_scene_dropout.filter(|_| scene),
             scene_norm: scene && self.scene_norm,
             ..self.clone()
         }
@@ -813,11 +833,18 @@ impl TrainConfig {
                 )));
             }
         }
-        if !(0.0..1.0).contains(&config.b.scene_dropout) {
-            return Err(Error::Config(format!(
-                "b.scene_dropout = {}: a probability in [0, 1)",
-                config.b.scene_dropout
-            )));
+        for (name, p) in [
+            ("b.scene_dropout", config.b.scene_dropout),
+            (
+                "b.ground_scene_dropout",
+                config.b.scene_dropout_in(crate::Space::Ground),
+            ),
+        ] {
+            if !(0.0..1.0).contains(&p) {
+                return Err(Error::Config(format!(
+                    "{name} = {p}: a probability in [0, 1)"
+                )));
+            }
         }
         if !(0.0..=1.0).contains(&config.adapt_fraction)
             || config.seq_len == 0
@@ -1202,6 +1229,28 @@ mod tests {
         assert_eq!(trained(&default, Space::Ground), LrSchedule::Cosine);
         assert_eq!(trained(&pixels, Space::Ground), LrSchedule::Constant);
         assert_eq!(trained(&pixels, Space::Image), LrSchedule::Cosine);
+    }
+
+    #[test]
+    fn the_bs_in_metres_take_their_own_scene_dropout_or_else_the_pixels() {
+        use crate::Space;
+        let set = |s: &[&str]| {
+            let s: Vec<String> = s.iter().map(|s| s.to_string()).collect();
+            TrainConfig::load(Task::Crowd, None, &s).map(|c| c.b)
+        };
+        let dropout = |b: &BConfig| {
+            let trained = |space| b.in_space(space).scene_dropout;
+            (trained(Space::Image), trained(Space::Ground))
+        };
+        // Unset, the ground's follows the pixels', as before it existed.
+        assert_eq!(dropout(&set(&["b.scene_dropout=0.3"]).unwrap()), (0.3, 0.3));
+        let ground = set(&["b.scene_dropout=0.1", "b.ground_scene_dropout=0.5"]).unwrap();
+        assert_eq!(dropout(&ground), (0.1, 0.5));
+        assert_eq!(ground.in_space(Space::Ground).ground_scene_dropout, None);
+        let pixels_only = set(&["b.scene_dropout=0.2", "b.ground_scene_dropout=0"]).unwrap();
+        assert_eq!(dropout(&pixels_only), (0.2, 0.0));
+        let err = set(&["b.ground_scene_dropout=1"]).unwrap_err().to_string();
+        assert!(err.contains("b.ground_scene_dropout = 1: "), "{err}");
     }
 
     #[test]

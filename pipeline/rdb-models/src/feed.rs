@@ -6,7 +6,7 @@
 use burn::module::Module;
 use burn::prelude::*;
 use rdb_core::tables::{FRAME_BYTES, FRAME_SIDE};
-use rdb_core::{BInputs, TrainConfig};
+use rdb_core::{BInputs, Space, TrainConfig};
 
 use crate::{AgentLstm, AgentLstmConfig, Error, InfoVae, InfoVaeConfig, MdnRnn, MdnRnnConfig};
 
@@ -110,13 +110,13 @@ pub fn d_config(config: &TrainConfig) -> MdnRnnConfig {
         .with_agent_embedding(config.d.agent_embedding)
 }
 
-/// The `Config` of the B reading `inputs` under the run config.
-pub fn b_config(config: &TrainConfig, inputs: BInputs) -> AgentLstmConfig {
+/// The `Config` of the B reading `inputs` in `space` under the run config.
+pub fn b_config(config: &TrainConfig, inputs: BInputs, space: Space) -> AgentLstmConfig {
     AgentLstmConfig::new(inputs.scene_width(config.r.latent, config.d.hidden))
         .with_embedding(config.b.embedding)
         .with_hidden(config.b.hidden)
         .with_residual(config.b.residual)
-        .with_scene_dropout(config.b.scene_dropout)
+        .with_scene_dropout(config.b.scene_dropout_in(space))
         .with_scene_norm(config.b.scene_norm)
         .with_relative(config.b.relative)
 }
@@ -129,11 +129,12 @@ pub fn untrained_d(config: &TrainConfig) -> MdnRnn {
     d_config(config).init(&device)
 }
 
-/// B reading `inputs` with the random weights its training would start from.
-pub fn untrained_b(config: &TrainConfig, inputs: BInputs) -> AgentLstm {
+/// B reading `inputs` in `space` with the random weights its training would
+/// start from.
+pub fn untrained_b(config: &TrainConfig, inputs: BInputs, space: Space) -> AgentLstm {
     let device = crate::cpu_device();
     seed_init(&device, config.seed, "b");
-    b_config(config, inputs).init(&device)
+    b_config(config, inputs, space).init(&device)
 }
 
 #[cfg(test)]

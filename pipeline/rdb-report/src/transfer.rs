@@ -281,7 +281,7 @@ pub fn transfer(
     let unsup = scene_modules(DCondition::Noise)?;
     let weak = scene_modules(DCondition::Agents)?;
     let untrained_d = rdb_models::feed::untrained_d(&shaped(source, target, DCondition::Noise));
-    let random_b = rdb_models::feed::untrained_b(&target.config, S);
+    let random_b = rdb_models::feed::untrained_b(&target.config, S, Space::Image);
 
     let device = rdb_models::cpu_device();
     let (scene_name, protocol) = crate::fold_scenes(&target.fold, &paths.logs, &paths.manifest)?

@@ -962,7 +962,8 @@ impl<'a> FoldRun<'a> {
         reports: &mut Vec<Reported>,
         lead: impl FnOnce(&mut Vec<Reported>) -> (T, Vec<BJob<'a>>),
     ) -> (T, Result<Vec<TrainedB>>) {
-        let threads = if self.config.b.scene_dropout > 0.0 {
+        let drops = |space| self.config.b.scene_dropout_in(space) > 0.0;
+        let threads = if Space::ALL.into_iter().any(drops) {
             1
         } else {
             2
@@ -984,7 +985,7 @@ impl<'a> FoldRun<'a> {
                         space,
                         member,
                     };
-                    reports.push((role, json(&b_config(self.config, inputs)), report));
+                    reports.push((role, json(&b_config(self.config, inputs, space)), report));
                     bs.push((inputs, space, member, b));
                 }
                 Err(e) => return (value, Err(e)),
@@ -1018,7 +1019,7 @@ impl<'a> FoldRun<'a> {
             // Every kind of B starts from the same draw; each member from its own.
             let draw = member_name(Stage::B.name(), plan.member);
             let init = stages::seeded(&self.device, config.seed, &draw, || {
-                b_config(config, plan.inputs).init(&self.device)
+                b_config(config, plan.inputs, plan.space).init(&self.device)
             });
             BJob {
                 index,
@@ -1472,6 +1473,43 @@ mod tests {
             key(&constant, Space::Ground).settings["b"]
                 .get("schedule")
                 .is_none()
+        );
+    }
+
+    #[test]
+    fn only_the_bs_that_read_the_scene_in_metres_are_keyed_on_its_dropout() {
+        let load = |set: &[&str]| {
+            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+            TrainConfig::load(rdb_core::Task::Crowd, None, &set)
+                .unwrap()
+                .b
+        };
+        let hash = |b: &rdb_core::config::BConfig, inputs, space| {
+            Stage::B
+                .key(1, b_settings(b, inputs, space, 0), &[], &[])
+                .hash()
+        };
+        let default = load(&[]);
+        let ground = load(&["b.ground_scene_dropout=0.5"]);
+        let both = load(&["b.scene_dropout=0.5"]);
+        for space in Space::ALL {
+            assert_eq!(
+                hash(&default, BInputs::S, space),
+                hash(&ground, BInputs::S, space)
+            );
+        }
+        assert_eq!(
+            hash(&default, BInputs::SLH, Space::Image),
+            hash(&ground, BInputs::SLH, Space::Image)
+        );
+        assert_ne!(
+            hash(&default, BInputs::SLH, Space::Ground),
+            hash(&ground, BInputs::SLH, Space::Ground)
+        );
+        // A B trained at 0.5 in metres is the same B whichever setting said so.
+        assert_eq!(
+            hash(&both, BInputs::SLH, Space::Ground),
+            hash(&ground, BInputs::SLH, Space::Ground)
         );
     }
 
