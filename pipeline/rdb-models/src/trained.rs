@@ -57,6 +57,25 @@ pub fn members_by_kind(
     out
 }
 
+/// The entries of `stages` that are Bs in `space`, each with its inputs,
+/// in contract order but each kind's members in member order: member m
+/// predicts from seeds of its own, so the order of a contract's lines must
+/// not reorder them.
+fn b_entries(stages: &[StageEntry], space: Space) -> Vec<(BInputs, &StageEntry)> {
+    let mut entries: Vec<_> = (stages.iter())
+        .filter_map(|e| match e.role {
+            Role::B {
+                inputs,
+                space: s,
+                member,
+            } if s == space => Some((member, inputs, e)),
+            _ => None,
+        })
+        .collect();
+    entries.sort_by_key(|(member, ..)| *member);
+    entries.into_iter().map(|(_, i, e)| (i, e)).collect()
+}
+
 /// A contract file, read and checked against the settings asked for, with
 /// the folder its stage paths are relative to.
 #[derive(Debug, Clone)]
@@ -100,13 +119,7 @@ impl FoldContract {
     /// The contract's Bs in `space`, each kind in training order with its
     /// members in theirs.
     fn bs_in(&self, space: Space) -> Result<Vec<(BInputs, Vec<AgentLstm>)>, FoldError> {
-        let bs = (self.file.stages.iter())
-            .filter_map(|e| match e.role {
-                Role::B {
-                    inputs, space: s, ..
-                } if s == space => Some((inputs, e)),
-                _ => None,
-            })
+        let bs = (b_entries(&self.file.stages, space).into_iter())
             .map(|(inputs, e)| {
                 Ok((
                     inputs,
@@ -156,5 +169,44 @@ impl FoldContract {
             )));
         }
         Ok(model)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_kinds_members_come_in_member_order_whatever_the_contracts_order() {
+        let entry = |stage: &str, inputs, space, member| StageEntry {
+            stage: stage.to_string(),
+            role: Role::B {
+                inputs,
+                space,
+                member,
+            },
+            key: String::new(),
+            dir: PathBuf::new(),
+            record: PathBuf::new(),
+            weights_sha256: String::new(),
+            module: serde_json::Value::Null,
+            epochs: 0,
+            losses: Vec::new(),
+            validation_losses: Vec::new(),
+        };
+        let stages = [
+            entry("b.1", BInputs::SLH, Space::Image, 1),
+            entry("b_s_ground", BInputs::S, Space::Ground, 0),
+            entry("b_s.1", BInputs::S, Space::Image, 1),
+            entry("b", BInputs::SLH, Space::Image, 0),
+            entry("b_s", BInputs::S, Space::Image, 0),
+        ];
+        let names = |space| -> Vec<&str> {
+            (b_entries(&stages, space).into_iter())
+                .map(|(_, e)| e.stage.as_str())
+                .collect()
+        };
+        assert_eq!(names(Space::Image), ["b", "b_s", "b.1", "b_s.1"]);
+        assert_eq!(names(Space::Ground), ["b_s_ground"]);
     }
 }
