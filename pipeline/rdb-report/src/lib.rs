@@ -185,12 +185,13 @@ fn forecasts(
     // A learned model predicts once per member.
     let members: &[AgentLstm] = match model {
         Model::Learned(inputs) => trained.members(space, inputs).ok_or_else(|| {
-                Error::Model(format!(
-                    "{}: no B trained with inputs {} in {space:?} space (a fold trained before the benchmark's Bs in metres: `just train`)",
-                    scene.name,
-                    inputs.label()
-                ))
-            })?,
+            Error::Model(format!(
+                "{}: no B trained with inputs {} in {space:?} space \
+                 (a fold trained before the benchmark's Bs in metres: `just train`)",
+                scene.name,
+                inputs.label()
+            ))
+        })?,
         _ => &[],
     };
     let calls = with_agents * members.len().max(1);

@@ -708,10 +708,11 @@ impl Layout {
 /// The forecast of two rollouts of one agent, each B's mirror image of the
 /// other's: the midpoint of their single predictions, and their samples
 /// taken in turn (the first is `a`'s first), as many as `a` has; `a`'s own
-/// when `b` has none (`eval.mirror = "single"`).
+/// when `b` has none (`eval.mirror = "single"`). No Gaussians: `predict`
+/// spreads them about the path it shrinks.
 fn halves(a: Forecast, b: Forecast) -> Forecast {
     let n = a.samples.len();
-    pooled(vec![a, b], n)
+    pool(vec![a, b], n)
 }
 
 /// One agent's forecast from several of its forecasts (Bs of one kind, or a
@@ -720,6 +721,13 @@ fn halves(a: Forecast, b: Forecast) -> Forecast {
 /// second's first, ...; those with fewer drop out), and the Gaussians of
 /// that pool about that mean.
 pub(crate) fn pooled(forecasts: Vec<Forecast>, samples: usize) -> Forecast {
+    let mut f = pool(forecasts, samples);
+    f.gaussians = spread_about(&f.mean, &f.samples);
+    f
+}
+
+/// [`pooled`]'s mean and samples, without Gaussians.
+fn pool(forecasts: Vec<Forecast>, samples: usize) -> Forecast {
     let n = forecasts.len().max(1) as f64;
     let steps = forecasts.first().map_or(0, |f| f.mean.len());
     let mean: Vec<[f64; 2]> = (0..steps)
@@ -733,22 +741,22 @@ pub(crate) fn pooled(forecasts: Vec<Forecast>, samples: usize) -> Forecast {
         .into_iter()
         .map(|f| f.samples.into_iter())
         .collect();
-    let mut pool = Vec::with_capacity(samples);
-    while pool.len() < samples {
-        let before = pool.len();
-        pool.extend(
+    let mut taken = Vec::with_capacity(samples);
+    while taken.len() < samples {
+        let before = taken.len();
+        taken.extend(
             queues
                 .iter_mut()
                 .filter_map(Iterator::next)
                 .take(samples - before),
         );
-        if pool.len() == before {
+        if taken.len() == before {
             break;
         }
     }
     Forecast {
-        gaussians: spread_about(&mean, &pool),
-        samples: pool,
+        gaussians: Vec::new(),
+        samples: taken,
         mean,
     }
 }
