@@ -296,12 +296,38 @@ fn train_caches_retrains_downstream_and_repeats_its_weights() {
     let ck2 = tmp.path().join("ck2");
     let out = train(&tables, &ck2, &["--set", r#"ablations=["s", "s,h"]"#]);
     assert_eq!(outcome(&out, "b_s_h"), "trained", "{out}");
-    for stage in ["r", "r_adapt", "d", "b"] {
+    // b_ground drops out of its scene vector (b.ground_scene_dropout).
+    for stage in ["r", "r_adapt", "d", "b", "b_ground"] {
         assert!(
             final_weights(&ck, stage) == final_weights(&ck2, stage),
             "{stage} weights differ between runs"
         );
     }
+
+    // A B with scene dropout draws its masks at every pass: beside another
+    // that does too, it trains to the weights it has alone.
+    let plain = final_weights(&ck, "b");
+    let dropout = ["--set", "b.scene_dropout=0.5"];
+    let alone = train(&tables, &ck, &dropout);
+    let beside = train(
+        &tables,
+        &ck2,
+        &[&dropout[..], &["--set", r#"ablations=["s", "s,h"]"#]].concat(),
+    );
+    assert_eq!(outcome(&beside, "b_s_h"), "trained", "{beside}");
+    assert_eq!(outcome(&beside, "b_s"), "cached", "{beside}");
+    let digest = |out: &str| {
+        let row = out
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some("b"));
+        let dir = row.and_then(|l| l.split_whitespace().last()).unwrap();
+        let state = std::fs::read_to_string(Path::new(dir).join("state.json")).unwrap();
+        let state: serde_json::Value = serde_json::from_str(&state).unwrap();
+        state["weights_sha256"].as_array().unwrap().last().cloned()
+    };
+    assert_eq!(outcome(&alone, "b"), "trained", "{alone}");
+    assert!(digest(&alone) == digest(&beside), "{alone}\n{beside}");
+    assert!(digest(&alone) != Some(plain.into()));
 
     // A second B of each kind reuses the first (the B of one member) and
     // trains from a draw of its own.

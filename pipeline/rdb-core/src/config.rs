@@ -269,10 +269,12 @@ pub struct BConfig {
     #[serde(default)]
     pub scene_dropout: f64,
     /// The same probability for the benchmark protocol's Bs (ground-plane
-    /// metres); unset, `b.scene_dropout` (as every config written before
-    /// this setting trained them).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ground_scene_dropout: Option<f64>,
+    /// metres). 0.5 by default: on cameras held out of both protocols it
+    /// lowered RDB's single prediction in metres by 7.6 %, where in pixels
+    /// it changed nothing but cost the samples' coverage (docs/experiments/31).
+    /// A config written before it existed reads 0.
+    #[serde(default)]
+    pub ground_scene_dropout: f64,
     /// Whether B standardises its scene embedding before the ReLU, so that
     /// the embedding cannot go silent.
     #[serde(default)]
@@ -396,7 +398,7 @@ impl Default for TrainConfig {
                 hidden: 128,
                 residual: false,
                 scene_dropout: 0.0,
-                ground_scene_dropout: None,
+                ground_scene_dropout: 0.5,
                 scene_norm: false,
                 relative: false,
                 rollout: 4,
@@ -667,7 +669,7 @@ impl BConfig {
     pub fn scene_dropout_in(&self, space: crate::Space) -> f64 {
         match space {
             crate::Space::Image => self.scene_dropout,
-            crate::Space::Ground => self.ground_scene_dropout.unwrap_or(self.scene_dropout),
+            crate::Space::Ground => self.ground_scene_dropout,
         }
     }
 
@@ -679,7 +681,6 @@ impl BConfig {
         let mut b = self.clone();
         b.optim.schedule = self.schedule_in(space);
         b.scene_dropout = self.scene_dropout_in(space);
-        b.ground_scene_dropout = None;
         b.flip = self.flips_in(space);
         b
     }
@@ -692,7 +693,11 @@ impl BConfig {
         Self {
             inputs,
             scene_dropout: if scene { self.scene_dropout } else { 0.0 },
-            ground_scene_dropout: self.ground_scene_dropout.filter(|_| scene),
+            ground_scene_dropout: if scene {
+                self.ground_scene_dropout
+            } else {
+                0.0
+            },
             scene_norm: scene && self.scene_norm,
             ..self.clone()
         }
@@ -835,10 +840,7 @@ impl TrainConfig {
         }
         for (name, p) in [
             ("b.scene_dropout", config.b.scene_dropout),
-            (
-                "b.ground_scene_dropout",
-                config.b.scene_dropout_in(crate::Space::Ground),
-            ),
+            ("b.ground_scene_dropout", config.b.ground_scene_dropout),
         ] {
             if !(0.0..1.0).contains(&p) {
                 return Err(Error::Config(format!(
@@ -1232,7 +1234,7 @@ mod tests {
     }
 
     #[test]
-    fn the_bs_in_metres_take_their_own_scene_dropout_or_else_the_pixels() {
+    fn the_bs_in_metres_take_their_own_scene_dropout_and_an_older_config_reads_none() {
         use crate::Space;
         let set = |s: &[&str]| {
             let s: Vec<String> = s.iter().map(|s| s.to_string()).collect();
@@ -1242,15 +1244,19 @@ mod tests {
             let trained = |space| b.in_space(space).scene_dropout;
             (trained(Space::Image), trained(Space::Ground))
         };
-        // Unset, the ground's follows the pixels', as before it existed.
-        assert_eq!(dropout(&set(&["b.scene_dropout=0.3"]).unwrap()), (0.3, 0.3));
-        let ground = set(&["b.scene_dropout=0.1", "b.ground_scene_dropout=0.5"]).unwrap();
-        assert_eq!(dropout(&ground), (0.1, 0.5));
-        assert_eq!(ground.in_space(Space::Ground).ground_scene_dropout, None);
-        let pixels_only = set(&["b.scene_dropout=0.2", "b.ground_scene_dropout=0"]).unwrap();
-        assert_eq!(dropout(&pixels_only), (0.2, 0.0));
+        assert_eq!(dropout(&set(&[]).unwrap()), (0.0, 0.5));
+        let both = set(&["b.scene_dropout=0.1", "b.ground_scene_dropout=0.3"]).unwrap();
+        assert_eq!(dropout(&both), (0.1, 0.3));
         let err = set(&["b.ground_scene_dropout=1"]).unwrap_err().to_string();
         assert!(err.contains("b.ground_scene_dropout = 1: "), "{err}");
+        let mut table = toml::Table::try_from(TrainConfig::default()).unwrap();
+        let b = table
+            .get_mut("b")
+            .and_then(toml::Value::as_table_mut)
+            .unwrap();
+        b.remove("ground_scene_dropout");
+        let older: TrainConfig = table.try_into().unwrap();
+        assert_eq!(dropout(&older.b), (0.0, 0.0));
     }
 
     #[test]

@@ -589,6 +589,7 @@ impl<'a> FoldRun<'a> {
             device: &self.device,
             plain: &self.plain,
             seed: self.config.seed,
+            draws: false,
         }
     }
 
@@ -953,28 +954,16 @@ impl<'a> FoldRun<'a> {
 
     /// Trains the Bs of `now` while `lead` runs on this thread, then those
     /// it returns, two stages at a time: one B's products (and D's) are too
-    /// small to keep both cores busy. `b.scene_dropout` draws from the
-    /// backend's generator at every pass, so then they take turns. Each B's
-    /// report joins `reports` after `lead`'s, in plan order.
+    /// small to keep both cores busy. Each B's report joins `reports` after
+    /// `lead`'s, in plan order.
     fn train_bs<T>(
         &self,
         now: Vec<BJob<'a>>,
         reports: &mut Vec<Reported>,
         lead: impl FnOnce(&mut Vec<Reported>) -> (T, Vec<BJob<'a>>),
     ) -> (T, Result<Vec<TrainedB>>) {
-        let drops = |space| self.config.b.scene_dropout_in(space) > 0.0;
-        let threads = if Space::ALL.into_iter().any(drops) {
-            1
-        } else {
-            2
-        };
-        let (value, mut trained) = stages::run_beside(
-            now,
-            threads,
-            BJob::cost,
-            |job| self.fit_b(job),
-            || lead(reports),
-        );
+        let (value, mut trained) =
+            stages::run_beside(now, 2, BJob::cost, |job| self.fit_b(job), || lead(reports));
         trained.sort_by_key(|(index, _)| *index);
         let mut bs = Vec::new();
         for (_, t) in trained {
@@ -1042,7 +1031,9 @@ impl<'a> FoldRun<'a> {
         let b = &self.config.b.in_space(plan.space);
         let clip = GradientClippingConfig::Norm(b.clip as f32);
         let optimizer = AdamConfig::new().with_grad_clipping(Some(clip));
-        let run = self.run(&plan.stage, Stage::B);
+        let mut run = self.run(&plan.stage, Stage::B);
+        // Its dropout masks come from the backend's generator at every pass.
+        run.draws = plan.inputs.reads_scene() && b.scene_dropout > 0.0;
         let view = stages::BView::of(b, plan.space);
         let trained = stages::fit_b(&run, b, optimizer, init, &sets, plan.inputs, view);
         let trained =
@@ -1240,10 +1231,12 @@ fn b_settings(
     member: usize,
 ) -> serde_json::Value {
     let mut settings = serde_json::json!({ "b": b.for_inputs(inputs).in_space(space) });
-    // `in_space` moved the space's schedule into `schedule`; how many
+    // `in_space` moved the space's schedule into `schedule` and its
+    // dropout into `scene_dropout`; how many
     // members train does not change any one of them.
     if let Some(b) = settings["b"].as_object_mut() {
         b.remove("ground_schedule");
+        b.remove("ground_scene_dropout");
         b.remove("members");
     }
     if member > 0 {
@@ -1484,33 +1477,29 @@ mod tests {
                 .unwrap()
                 .b
         };
-        let hash = |b: &rdb_core::config::BConfig, inputs, space| {
-            Stage::B
-                .key(1, b_settings(b, inputs, space, 0), &[], &[])
-                .hash()
+        let key = |b: &rdb_core::config::BConfig, inputs, space| {
+            Stage::B.key(1, b_settings(b, inputs, space, 0), &[], &[])
         };
-        let default = load(&[]);
-        let ground = load(&["b.ground_scene_dropout=0.5"]);
-        let both = load(&["b.scene_dropout=0.5"]);
+        let hash = |b, inputs, space| key(b, inputs, space).hash();
+        let off = load(&["b.ground_scene_dropout=0"]);
+        let on = load(&["b.ground_scene_dropout=0.5"]);
+        let both = load(&["b.scene_dropout=0.5", "b.ground_scene_dropout=0.5"]);
         for space in Space::ALL {
-            assert_eq!(
-                hash(&default, BInputs::S, space),
-                hash(&ground, BInputs::S, space)
-            );
+            assert_eq!(hash(&off, BInputs::S, space), hash(&on, BInputs::S, space));
         }
-        assert_eq!(
-            hash(&default, BInputs::SLH, Space::Image),
-            hash(&ground, BInputs::SLH, Space::Image)
-        );
+        let slh = BInputs::SLH;
+        assert_eq!(hash(&off, slh, Space::Image), hash(&on, slh, Space::Image));
         assert_ne!(
-            hash(&default, BInputs::SLH, Space::Ground),
-            hash(&ground, BInputs::SLH, Space::Ground)
+            hash(&off, slh, Space::Ground),
+            hash(&on, slh, Space::Ground)
         );
-        // A B trained at 0.5 in metres is the same B whichever setting said so.
-        assert_eq!(
-            hash(&both, BInputs::SLH, Space::Ground),
-            hash(&ground, BInputs::SLH, Space::Ground)
-        );
+        // The key names the probability a B trained with, in `scene_dropout`
+        // as before the setting existed, so a B in metres trained at 0.5 is
+        // the same B whichever setting said so.
+        let ground = key(&on, slh, Space::Ground);
+        assert_eq!(ground.settings["b"]["scene_dropout"], 0.5);
+        assert!(ground.settings["b"].get("ground_scene_dropout").is_none());
+        assert_eq!(ground.hash(), hash(&both, slh, Space::Ground));
     }
 
     #[test]

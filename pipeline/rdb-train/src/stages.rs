@@ -51,13 +51,17 @@ pub(crate) fn batches(n: usize, batch: usize) -> usize {
 
 /// What every stage's loop needs besides its data: the stage, whether it is
 /// forced, the autodiff device (and the plain one, for scores without a
-/// backward pass) and the run's seed.
+/// backward pass), the run's seed, and whether the stage draws from the
+/// backend's generator at every pass.
 pub(crate) struct Run<'a> {
     pub(crate) stage: &'a Stage<'a>,
     pub(crate) force: bool,
     pub(crate) device: &'a Device,
     pub(crate) plain: &'a Device,
     pub(crate) seed: u64,
+    /// Its epochs then hold [`GENERATOR`] throughout, not just through
+    /// their first pass (B's scene dropout).
+    pub(crate) draws: bool,
 }
 
 /// Runs `lead` on the calling thread while `threads - 1` workers take
@@ -177,9 +181,11 @@ pub(crate) fn seeded<T>(device: &Device, seed: u64, stage: &str, build: impl FnO
 /// The backend's one generator, which stages training side by side share.
 /// Burn draws a fresh module's parameters lazily, at its first forward
 /// pass; so each epoch holds this from its reseed through its first pass,
-/// and a module is seeded and built under it ([`seeded`]). R's
-/// noise, D_unsup's noise and B's scene dropout draw at every batch outside
-/// it, so a stage that draws them never trains beside another.
+/// and a module is seeded and built under it ([`seeded`]). A B with scene
+/// dropout draws its masks at every pass, so its epochs hold it throughout
+/// ([`Run::draws`]): a stage beside it waits only to start an epoch. R's
+/// noise and D_unsup's noise draw at every batch outside it, so a stage
+/// that draws them never trains beside another.
 static GENERATOR: Mutex<()> = Mutex::new(());
 
 /// One epoch of any stage: reseed from (seed, stage, epoch), shuffle the
@@ -201,7 +207,9 @@ fn epoch<M: Module>(
     for (b, chunk) in shuffled(n, s).chunks(optim.batch.max(1)).enumerate() {
         let l = loss(&m, chunk)?;
         // Every parameter exists now.
-        generator.take();
+        if !ctx.draws {
+            generator.take();
+        }
         let v = finite(&ctx.stage.name, e, b, &l)?;
         sum += v;
         ctx.stage.reporter.batch_done(&ctx.stage.name, e, v);
