@@ -271,7 +271,8 @@ pub struct BConfig {
     /// The same probability for the benchmark protocol's Bs (ground-plane
     /// metres). 0.5 by default: on cameras held out of both protocols it
     /// lowered RDB's single prediction in metres by 7.6 %, where in pixels
-    /// it changed nothing but cost the samples' coverage (docs/experiments/31).
+    /// it moved it under 1 % and cost the samples' coverage
+    /// (docs/experiments/31, 32).
     /// A config written before it existed reads 0.
     #[serde(default)]
     pub ground_scene_dropout: f64,
@@ -1234,7 +1235,7 @@ mod tests {
     }
 
     #[test]
-    fn the_bs_in_metres_take_their_own_scene_dropout_and_an_older_config_reads_none() {
+    fn the_bs_in_metres_take_their_own_scene_dropout_and_an_older_config_reads_zero() {
         use crate::Space;
         let set = |s: &[&str]| {
             let s: Vec<String> = s.iter().map(|s| s.to_string()).collect();
