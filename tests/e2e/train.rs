@@ -122,13 +122,23 @@ fn train(tables: &Path, checkpoints: &Path, extra: &[&str]) -> String {
     ok(&train_args(tables, checkpoints, extra))
 }
 
-/// The outcome column of a stage's row in the summary table.
-fn outcome(out: &str, stage: &str) -> String {
+/// A stage's row in the summary table, column by column.
+fn row<'a>(out: &'a str, stage: &str) -> Vec<&'a str> {
     let line = out
         .lines()
         .find(|l| l.split_whitespace().next() == Some(stage))
         .unwrap_or_else(|| panic!("{stage} in {out}"));
-    line.split_whitespace().nth(1).unwrap().to_string()
+    line.split_whitespace().collect()
+}
+
+/// The outcome column of a stage's row in the summary table.
+fn outcome(out: &str, stage: &str) -> String {
+    row(out, stage)[1].to_string()
+}
+
+/// The checkpoint folder a stage's row in the summary table names.
+fn checkpoint(out: &str, stage: &str) -> PathBuf {
+    PathBuf::from(row(out, stage).last().unwrap())
 }
 
 /// The outcomes of the four stages every run has.
@@ -139,7 +149,8 @@ fn outcomes(out: &str) -> Vec<String> {
         .collect()
 }
 
-/// The folder of fold zara01's stage `stage` (one key per stage here).
+/// The folder of fold zara01's stage `stage`, where it has one key (else
+/// read the folder a run's summary names, [`checkpoint`]).
 fn stage_dir(checkpoints: &Path, stage: &str) -> PathBuf {
     let fold = checkpoints.join("zara01");
     std::fs::read_dir(&fold)
@@ -157,7 +168,11 @@ fn stage_dir(checkpoints: &Path, stage: &str) -> PathBuf {
 
 /// The digest of a stage's final weights, as its state.json records it.
 fn final_weights(checkpoints: &Path, stage: &str) -> String {
-    let dir = stage_dir(checkpoints, stage);
+    weights_in(&stage_dir(checkpoints, stage))
+}
+
+/// The digest of the final weights in the checkpoint folder `dir`.
+fn weights_in(dir: &Path) -> String {
     let state: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("state.json")).unwrap()).unwrap();
     let digests = state["weights_sha256"].as_array().unwrap();
@@ -316,25 +331,18 @@ fn train_caches_retrains_downstream_and_repeats_its_weights() {
     );
     assert_eq!(outcome(&beside, "b_s_h"), "trained", "{beside}");
     assert_eq!(outcome(&beside, "b_s"), "cached", "{beside}");
-    let digest = |out: &str| {
-        let row = out
-            .lines()
-            .find(|l| l.split_whitespace().next() == Some("b"));
-        let dir = row.and_then(|l| l.split_whitespace().last()).unwrap();
-        let state = std::fs::read_to_string(Path::new(dir).join("state.json")).unwrap();
-        let state: serde_json::Value = serde_json::from_str(&state).unwrap();
-        state["weights_sha256"].as_array().unwrap().last().cloned()
-    };
+    let digest = |out: &str| weights_in(&checkpoint(out, "b"));
     assert_eq!(outcome(&alone, "b"), "trained", "{alone}");
     assert!(digest(&alone) == digest(&beside), "{alone}\n{beside}");
-    assert!(digest(&alone) != Some(plain.into()));
+    assert!(digest(&alone) != plain);
 
     // A second B of each kind reuses the first (the B of one member) and
     // trains from a draw of its own.
     let out = train(&tables, &ck, &["--set", "b.members=2"]);
     assert_eq!(outcomes(&out), ["cached"; 4], "{out}");
     assert_eq!(outcome(&out, "b.1"), "trained", "{out}");
-    assert!(final_weights(&ck, "b.1") != final_weights(&ck, "b"));
+    // ck holds two Bs now (with and without dropout): this run's row names its own.
+    assert!(weights_in(&checkpoint(&out, "b.1")) != weights_in(&checkpoint(&out, "b")));
 
     // B(s) reads neither R nor D, so it needs neither trained: alone in a
     // new folder it trains first, to the weights it had beside D above.
