@@ -1035,6 +1035,23 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
 mod tests {
     use super::*;
 
+    /// The crowd task's config under `--set` lines `sets`.
+    fn crowd(sets: &[&str]) -> Result<TrainConfig> {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        TrainConfig::load(Task::Crowd, None, &sets)
+    }
+
+    /// The default config as a file written before `b.<setting>` existed reads it.
+    fn before_b(setting: &str) -> TrainConfig {
+        let mut table = toml::Table::try_from(TrainConfig::default()).unwrap();
+        let b = table
+            .get_mut("b")
+            .and_then(toml::Value::as_table_mut)
+            .unwrap();
+        b.remove(setting);
+        table.try_into().unwrap()
+    }
+
     #[test]
     fn each_b_has_one_model_name_one_ablation_folder_and_its_label_parses_back() {
         let all = [
@@ -1217,10 +1234,7 @@ mod tests {
     #[test]
     fn the_bs_in_metres_take_their_own_schedule() {
         use crate::Space;
-        let set = |s: &[&str]| {
-            let s: Vec<String> = s.iter().map(|s| s.to_string()).collect();
-            TrainConfig::load(Task::Crowd, None, &s).unwrap().b
-        };
+        let set = |s: &[&str]| crowd(s).unwrap().b;
         let default = set(&[]);
         assert_eq!(default.schedule_in(Space::Image), LrSchedule::Constant);
         assert_eq!(default.schedule_in(Space::Ground), LrSchedule::Cosine);
@@ -1237,10 +1251,7 @@ mod tests {
     #[test]
     fn the_bs_in_metres_take_their_own_scene_dropout_and_an_older_config_reads_zero() {
         use crate::Space;
-        let set = |s: &[&str]| {
-            let s: Vec<String> = s.iter().map(|s| s.to_string()).collect();
-            TrainConfig::load(Task::Crowd, None, &s).map(|c| c.b)
-        };
+        let set = |s: &[&str]| crowd(s).map(|c| c.b);
         let dropout = |b: &BConfig| {
             let trained = |space| b.in_space(space).scene_dropout;
             (trained(Space::Image), trained(Space::Ground))
@@ -1250,14 +1261,7 @@ mod tests {
         assert_eq!(dropout(&both), (0.1, 0.3));
         let err = set(&["b.ground_scene_dropout=1"]).unwrap_err().to_string();
         assert!(err.contains("b.ground_scene_dropout = 1: "), "{err}");
-        let mut table = toml::Table::try_from(TrainConfig::default()).unwrap();
-        let b = table
-            .get_mut("b")
-            .and_then(toml::Value::as_table_mut)
-            .unwrap();
-        b.remove("ground_scene_dropout");
-        let older: TrainConfig = table.try_into().unwrap();
-        assert_eq!(dropout(&older.b), (0.0, 0.0));
+        assert_eq!(dropout(&before_b("ground_scene_dropout").b), (0.0, 0.0));
     }
 
     #[test]
@@ -1300,14 +1304,7 @@ mod tests {
             let err = load(&bad).unwrap_err().to_string();
             assert!(err.contains(&format!("b.members = {bad}: ")), "{err}");
         }
-        let mut table = toml::Table::try_from(TrainConfig::default()).unwrap();
-        let b = table
-            .get_mut("b")
-            .and_then(toml::Value::as_table_mut)
-            .unwrap();
-        b.remove("members");
-        let older: TrainConfig = table.try_into().unwrap();
-        assert_eq!(older.b.members, 1);
+        assert_eq!(before_b("members").b.members, 1);
     }
 
     #[test]

@@ -1403,6 +1403,14 @@ fn benchmark_split(fold: &str, paths: &TrainPaths) -> Result<Vec<String>> {
 mod tests {
     use super::*;
 
+    /// The crowd task's B settings under `--set` lines `sets`.
+    fn crowd_b(sets: &[&str]) -> rdb_core::config::BConfig {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        TrainConfig::load(rdb_core::Task::Crowd, None, &sets)
+            .unwrap()
+            .b
+    }
+
     #[test]
     fn settings_at_their_off_value_stay_out_of_the_key_and_count_once_set() {
         let mut config = TrainConfig::default();
@@ -1438,12 +1446,7 @@ mod tests {
 
     #[test]
     fn a_b_is_keyed_on_its_own_spaces_schedule_whichever_setting_names_it() {
-        let load = |set: &[&str]| {
-            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-            TrainConfig::load(rdb_core::Task::Crowd, None, &set)
-                .unwrap()
-                .b
-        };
+        let load = crowd_b;
         let key = |b: &rdb_core::config::BConfig, space| {
             Stage::B.key(1, b_settings(b, BInputs::S, space, 0), &[], &[])
         };
@@ -1471,12 +1474,7 @@ mod tests {
 
     #[test]
     fn only_the_bs_that_read_the_scene_in_metres_are_keyed_on_its_dropout() {
-        let load = |set: &[&str]| {
-            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-            TrainConfig::load(rdb_core::Task::Crowd, None, &set)
-                .unwrap()
-                .b
-        };
+        let load = crowd_b;
         let key = |b: &rdb_core::config::BConfig, inputs, space| {
             Stage::B.key(1, b_settings(b, inputs, space, 0), &[], &[])
         };
@@ -1504,12 +1502,7 @@ mod tests {
 
     #[test]
     fn member_zero_keeps_the_key_of_a_single_b_and_each_other_member_has_its_own() {
-        let load = |members: usize| {
-            let set = [format!("b.members={members}")];
-            TrainConfig::load(rdb_core::Task::Crowd, None, &set)
-                .unwrap()
-                .b
-        };
+        let load = |members: usize| crowd_b(&[&format!("b.members={members}")]);
         let hash = |b: &rdb_core::config::BConfig, member| {
             Stage::B
                 .key(
