@@ -536,10 +536,23 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
         "report.html embeds its figures"
     );
 
-    // Same seed, same numbers: a second run from the cached checkpoints.
-    report(&reports, &cfg, &ck, "b");
-    let a = std::fs::read_to_string(run.join("metrics.json")).unwrap();
-    let b = std::fs::read_to_string(reports.join("b/metrics.json")).unwrap();
+    // A second report of the same fold, with nothing it reads changed,
+    // reads the fold back; --rescore scores it again, and the same seed
+    // gives the same numbers.
+    let fold_file = run.join("folds/zara01.json");
+    let (a, fold_a) = (
+        std::fs::read_to_string(run.join("metrics.json")).unwrap(),
+        std::fs::read(&fold_file).unwrap(),
+    );
+    let again = report(&reports, &cfg, &ck, "a");
+    assert!(
+        again.contains("fold zara01: nothing it reads has changed"),
+        "{again}"
+    );
+    assert_eq!(std::fs::read(&fold_file).unwrap(), fold_a);
+    let rescored = ok(&report_args(&reports, &cfg, &ck, "a", &["--rescore"]));
+    assert!(!rescored.contains("read back"), "{rescored}");
+    let b = std::fs::read_to_string(run.join("metrics.json")).unwrap();
     assert_eq!(a, b, "a second report gives other numbers");
 
     // The report's own settings may change; a training setting may not.

@@ -501,6 +501,58 @@ pub fn report_fold(
     paths: &ReportPaths,
     reporter: &dyn Reporter,
 ) -> Result<FoldResults> {
+    let contract = open_fold(fold, config, paths)?;
+    let key = plan::fold_key(fold, config, paths)?;
+    score_fold(fold, &contract, &key, config, paths, reporter)
+}
+
+/// A fold's results, scored by [`report_fold_once`] or read back.
+#[derive(Debug)]
+pub struct FoldReport {
+    /// What the fold's report measured.
+    pub results: FoldResults,
+    /// Whether the run held them already, under the same report key.
+    pub reused: bool,
+}
+
+/// [`report_fold`], unless the run already holds the fold's results under
+/// the same report key (no setting and no file the report reads has
+/// changed, as `rdb report --plan` marks a fold `done`). Those are read
+/// back, and the run's documents rebuilt only if they are older.
+pub fn report_fold_once(
+    fold: &str,
+    config: &TrainConfig,
+    paths: &ReportPaths,
+    reporter: &dyn Reporter,
+) -> Result<FoldReport> {
+    let contract = open_fold(fold, config, paths)?;
+    let unit = plan::fold_unit(fold, config, paths)?;
+    if !unit.done {
+        let results = score_fold(fold, &contract, &unit.key, config, paths, reporter)?;
+        return Ok(FoldReport {
+            results,
+            reused: false,
+        });
+    }
+    let results = FoldResults::load(&paths.out, fold)?;
+    if !plan::documents_unit(&paths.out, &[])?.done {
+        write_documents(&paths.out)?;
+    }
+    Ok(FoldReport {
+        results,
+        reused: true,
+    })
+}
+
+/// [`report_fold`]'s work on the opened contract, stamped with `key`.
+fn score_fold(
+    fold: &str,
+    contract: &FoldContract,
+    key: &str,
+    config: &TrainConfig,
+    paths: &ReportPaths,
+    reporter: &dyn Reporter,
+) -> Result<FoldResults> {
     let started = Instant::now();
     let mut clock = Instant::now();
     let mut phases: Vec<(String, f64)> = Vec::new();
@@ -512,8 +564,6 @@ pub fn report_fold(
             None => phases.push((name.to_string(), seconds)),
         }
     };
-    let contract = open_fold(fold, config, paths)?;
-    let key = plan::fold_key(fold, config, paths)?;
     let trained = contract.load()?;
     lap("load checkpoints", &mut phases);
     let models = &trained;
@@ -662,7 +712,7 @@ pub fn report_fold(
     results.seconds = started.elapsed().as_secs_f64();
     rdb_core::scores::write_scores(&results::scores_path(&paths.out, fold), &score_rows)?;
     results.save(&paths.out)?;
-    rdb_core::plan::write_stamp(&FoldResults::path(&paths.out, fold), &key)?;
+    rdb_core::plan::write_stamp(&FoldResults::path(&paths.out, fold), key)?;
     write_documents(&paths.out)?;
     Ok(results)
 }

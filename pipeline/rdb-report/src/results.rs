@@ -98,6 +98,11 @@ impl FoldResults {
         write_text(&path, &text)
     }
 
+    /// `folds/<fold>.json` of the run in `out`.
+    pub(crate) fn load(out: &Path, fold: &str) -> Result<Self> {
+        load_json(&Self::path(out, fold))
+    }
+
     /// Every fold's results in `out/folds`, in fold-name order.
     pub fn load_all(out: &Path) -> Result<Vec<Self>> {
         load_json_dir(&out.join("folds"))
@@ -146,17 +151,17 @@ pub(crate) fn load_json_dir<T: serde::de::DeserializeOwned>(dir: &Path) -> Resul
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
         .collect();
     paths.sort();
-    paths
-        .iter()
-        .map(|p| {
-            let text = std::fs::read_to_string(p).map_err(|e| rdb_core::Error::Io {
-                op: "read",
-                path: p.clone(),
-                source: e,
-            })?;
-            serde_json::from_str(&text).map_err(|e| Error::Data(format!("{}: {e}", p.display())))
-        })
-        .collect()
+    paths.iter().map(|p| load_json(p)).collect()
+}
+
+/// One JSON file, a failure naming it.
+fn load_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| rdb_core::Error::Io {
+        op: "read",
+        path: path.to_path_buf(),
+        source: e,
+    })?;
+    serde_json::from_str(&text).map_err(|e| Error::Data(format!("{}: {e}", path.display())))
 }
 
 /// Writes a text file through a temporary file and a rename.

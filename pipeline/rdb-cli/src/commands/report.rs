@@ -26,6 +26,10 @@ pub(crate) struct ReportCommand {
     /// report nothing.
     #[arg(long, conflicts_with = "documents_only")]
     plan: bool,
+    /// Score every named fold, even one the run holds under the same
+    /// report key (by default such a fold's results are read back).
+    #[arg(long, conflicts_with_all = ["documents_only", "plan"])]
+    rescore: bool,
     #[command(flatten)]
     inputs: ReportInputs,
 }
@@ -181,7 +185,18 @@ impl ReportCommand {
         let best = format!("rdb@best{}", config.eval.samples);
         for fold in &folds {
             let bars = StageBars::default();
-            let r = rdb_report::report_fold(fold, &config, &paths, &bars)?;
+            let r = if self.rescore {
+                rdb_report::report_fold(fold, &config, &paths, &bars)?
+            } else {
+                let report = rdb_report::report_fold_once(fold, &config, &paths, &bars)?;
+                if report.reused {
+                    println!(
+                        "fold {fold}: nothing it reads has changed since its report; \
+                         read back (--rescore scores it again)"
+                    );
+                }
+                report.results
+            };
             for (protocol, models) in &r.metrics {
                 let h = protocol.max_horizon();
                 let cell = |model: &str| {
