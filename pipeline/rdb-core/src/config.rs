@@ -686,6 +686,20 @@ impl BConfig {
         b
     }
 
+    /// [`in_space`](Self::in_space) as a B's stage key holds it: the other
+    /// space's frame at its default, since a B reads its own space's frame
+    /// alone. So changing one space's frame retrains no B of the other, and
+    /// the keys made before (which held both frames) stay for every config
+    /// whose other frame is the default.
+    pub fn keyed_in(&self, space: crate::Space) -> Self {
+        let mut b = self.in_space(space);
+        match space {
+            crate::Space::Image => b.ground_frame = Self::agent_frame(),
+            crate::Space::Ground => b.frame = crate::BFrame::default(),
+        }
+        b
+    }
+
     /// The settings of the B that reads `inputs`. B(s) has no scene
     /// embedding, so the embedding's settings stay at their defaults there
     /// and changing them never retrains it.

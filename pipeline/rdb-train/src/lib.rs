@@ -1230,8 +1230,8 @@ fn b_settings(
     space: Space,
     member: usize,
 ) -> serde_json::Value {
-    let mut settings = serde_json::json!({ "b": b.for_inputs(inputs).in_space(space) });
-    // `in_space` moved the space's schedule into `schedule` and its
+    let mut settings = serde_json::json!({ "b": b.for_inputs(inputs).keyed_in(space) });
+    // `keyed_in` moved the space's schedule into `schedule` and its
     // dropout into `scene_dropout`; how many
     // members train does not change any one of them.
     if let Some(b) = settings["b"].as_object_mut() {
@@ -1498,6 +1498,23 @@ mod tests {
         assert_eq!(ground.settings["b"]["scene_dropout"], 0.5);
         assert!(ground.settings["b"].get("ground_scene_dropout").is_none());
         assert_eq!(ground.hash(), hash(&both, slh, Space::Ground));
+    }
+
+    #[test]
+    fn a_bs_key_holds_its_own_spaces_frame_and_not_the_others() {
+        let hash = |sets: &[&str], inputs, space| {
+            let b = crowd_b(sets);
+            Stage::B.key(1, b_settings(&b, inputs, space, 0), &[], &[]).hash()
+        };
+        for inputs in [BInputs::S, BInputs::SLH] {
+            let (pixels, metres) = (Space::Image, Space::Ground);
+            let default = |space| hash(&[], inputs, space);
+            assert_eq!(default(metres), hash(&["b.frame=\"agent\""], inputs, metres));
+            assert_ne!(default(pixels), hash(&["b.frame=\"agent\""], inputs, pixels));
+            let scene = "b.ground_frame=\"scene\"";
+            assert_eq!(default(pixels), hash(&[scene], inputs, pixels));
+            assert_ne!(default(metres), hash(&[scene], inputs, metres));
+        }
     }
 
     #[test]
