@@ -1504,13 +1504,21 @@ mod tests {
     fn a_bs_key_holds_its_own_spaces_frame_and_not_the_others() {
         let hash = |sets: &[&str], inputs, space| {
             let b = crowd_b(sets);
-            Stage::B.key(1, b_settings(&b, inputs, space, 0), &[], &[]).hash()
+            Stage::B
+                .key(1, b_settings(&b, inputs, space, 0), &[], &[])
+                .hash()
         };
         for inputs in [BInputs::S, BInputs::SLH] {
             let (pixels, metres) = (Space::Image, Space::Ground);
             let default = |space| hash(&[], inputs, space);
-            assert_eq!(default(metres), hash(&["b.frame=\"agent\""], inputs, metres));
-            assert_ne!(default(pixels), hash(&["b.frame=\"agent\""], inputs, pixels));
+            assert_eq!(
+                default(metres),
+                hash(&["b.frame=\"agent\""], inputs, metres)
+            );
+            assert_ne!(
+                default(pixels),
+                hash(&["b.frame=\"agent\""], inputs, pixels)
+            );
             let scene = "b.ground_frame=\"scene\"";
             assert_eq!(default(pixels), hash(&[scene], inputs, pixels));
             assert_ne!(default(metres), hash(&[scene], inputs, metres));
