@@ -482,8 +482,8 @@ impl Predictor<'_> {
             let row_states = row_states.zip(&mut b.noise[rows.clone()]);
             for ((((step, last), frame), noise), path) in row_states.zip(&mut paths[rows]) {
                 let Step { mu, sigma, rho } = *step;
-                let sigma = sigma.map(|s| s * self.spread);
                 let d = if ro.stochastic {
+                    let sigma = sigma.map(|s| s * self.spread);
                     let rng = &mut rngs[ro.window];
                     let fresh = [normal(rng), normal(rng)];
                     let [e1, e2] = persisted(fresh, *noise, path.is_empty(), self.persistence);
