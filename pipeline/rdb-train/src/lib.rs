@@ -1411,6 +1411,17 @@ mod tests {
             .b
     }
 
+    /// The stage key of B `member` reading `inputs` in `space`, at seed 1
+    /// with no upstream stage or table.
+    fn b_key(
+        b: &rdb_core::config::BConfig,
+        inputs: BInputs,
+        space: Space,
+        member: usize,
+    ) -> cache::StageKey<'static> {
+        Stage::B.key(1, b_settings(b, inputs, space, member), &[], &[])
+    }
+
     #[test]
     fn settings_at_their_off_value_stay_out_of_the_key_and_count_once_set() {
         let mut config = TrainConfig::default();
@@ -1447,9 +1458,7 @@ mod tests {
     #[test]
     fn a_b_is_keyed_on_its_own_spaces_schedule_whichever_setting_names_it() {
         let load = crowd_b;
-        let key = |b: &rdb_core::config::BConfig, space| {
-            Stage::B.key(1, b_settings(b, BInputs::S, space, 0), &[], &[])
-        };
+        let key = |b: &rdb_core::config::BConfig, space| b_key(b, BInputs::S, space, 0);
         let hash = |b, space| key(b, space).hash();
         let default = load(&[]);
         let cosine = load(&[r#"b.schedule="cosine""#]);
@@ -1475,9 +1484,7 @@ mod tests {
     #[test]
     fn only_the_bs_that_read_the_scene_in_metres_are_keyed_on_its_dropout() {
         let load = crowd_b;
-        let key = |b: &rdb_core::config::BConfig, inputs, space| {
-            Stage::B.key(1, b_settings(b, inputs, space, 0), &[], &[])
-        };
+        let key = |b: &rdb_core::config::BConfig, inputs, space| b_key(b, inputs, space, 0);
         let hash = |b, inputs, space| key(b, inputs, space).hash();
         let off = load(&["b.ground_scene_dropout=0"]);
         let on = load(&["b.ground_scene_dropout=0.5"]);
@@ -1502,12 +1509,7 @@ mod tests {
 
     #[test]
     fn a_bs_key_holds_its_own_spaces_frame_and_not_the_others() {
-        let hash = |sets: &[&str], inputs, space| {
-            let b = crowd_b(sets);
-            Stage::B
-                .key(1, b_settings(&b, inputs, space, 0), &[], &[])
-                .hash()
-        };
+        let hash = |sets: &[&str], inputs, space| b_key(&crowd_b(sets), inputs, space, 0).hash();
         for inputs in [BInputs::S, BInputs::SLH] {
             let (pixels, metres) = (Space::Image, Space::Ground);
             let default = |space| hash(&[], inputs, space);
@@ -1529,14 +1531,7 @@ mod tests {
     fn member_zero_keeps_the_key_of_a_single_b_and_each_other_member_has_its_own() {
         let load = |members: usize| crowd_b(&[&format!("b.members={members}")]);
         let hash = |b: &rdb_core::config::BConfig, member| {
-            Stage::B
-                .key(
-                    1,
-                    b_settings(b, BInputs::S, Space::Ground, member),
-                    &[],
-                    &[],
-                )
-                .hash()
+            b_key(b, BInputs::S, Space::Ground, member).hash()
         };
         let (one, three) = (load(1), load(3));
         let single = hash(&one, 0);
