@@ -17,11 +17,13 @@
 //! agent of each [`Window`], and the same code scores the baselines and RDB.
 
 mod baselines;
+mod covering;
 mod metrics;
 mod run_metrics;
 mod windows;
 
 pub use baselines::{CvNoise, constant_velocity, cv_sampled, linear_fit, stand_still};
+pub use covering::covering;
 pub use metrics::{
     Accumulator, AgentScore, Gaussian, Pick, Score, WindowScore, add_step_errors, score_into,
     window_scores,
