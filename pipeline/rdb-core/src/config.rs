@@ -10,6 +10,10 @@ use crate::{Error, Result};
 /// The most Bs of each kind `b.members` may train: each costs a B's training time.
 pub const MAX_MEMBERS: usize = 8;
 
+/// The most times `eval.samples` a sampler may draw (`eval.oversample`):
+/// the report's rollouts grow with it.
+pub const MAX_OVERSAMPLE: usize = 16;
+
 /// The name of `member` of the Bs named `base` (a training stage, or a
 /// model's name where its seeds are drawn): `base` for member 0, the B of
 /// `b.members = 1`; `base.1`, `base.2`, ... for the others.
@@ -66,6 +70,17 @@ pub struct TrainConfig {
 pub struct EvalConfig {
     /// Sampled futures per agent and window (best-of-N uses all of them).
     pub samples: usize,
+    /// How many times `samples` each sampler (the learned Bs, `cv_sampled`)
+    /// draws per agent and window, keeping the `samples` that cover all the
+    /// draws best (the first draw, then greedy k-medoids on the mean
+    /// distance between paths: `rdb_eval::covering`), so that its samples
+    /// spread over what it predicts rather than cluster where it is
+    /// densest. 1 keeps plain draws (the robot task's, and a config
+    /// written before the setting existed). 4 on the crowd task: on cameras
+    /// held out of both protocols it lowered the best of 20 by 9-12 %,
+    /// and a fold's report keeps under five minutes (docs/experiments/36).
+    #[serde(default = "BConfig::one")]
+    pub oversample: usize,
     /// D's sampling temperature during the rollout.
     pub temperature: f64,
     /// Temperatures of the ADE/FDE-against-temperature sweep.
@@ -423,6 +438,7 @@ impl Default for TrainConfig {
             ablations: vec![BInputs::S],
             eval: EvalConfig {
                 samples: 20,
+                oversample: 4,
                 temperature: 0.21,
                 temperature_sweep: vec![0.01, 0.1, 0.21, 0.5, 1.0],
                 sweep_stride: 4,
@@ -843,6 +859,12 @@ impl TrainConfig {
                 "eval.samples and eval.sweep_stride must be positive".to_string(),
             ));
         }
+        if !(1..=MAX_OVERSAMPLE).contains(&config.eval.oversample) {
+            return Err(Error::Config(format!(
+                "eval.oversample = {}: draws that many times eval.samples, from 1 (plain draws) to {MAX_OVERSAMPLE}",
+                config.eval.oversample
+            )));
+        }
         for (used, what) in [
             (config.d_adapt.epochs > 0, "d_adapt"),
             (config.d_test_frames, "d_test_frames"),
@@ -942,6 +964,11 @@ impl TrainConfig {
 }
 
 impl EvalConfig {
+    /// The stochastic rollouts each sampler draws, of which it keeps `samples`.
+    pub fn draws(&self) -> usize {
+        self.samples * self.oversample
+    }
+
     /// The shrink toward constant velocity of the Bs that predict in `space`.
     pub fn shrink_in(&self, space: crate::Space) -> f64 {
         match space {
@@ -1199,6 +1226,27 @@ mod tests {
         ] {
             assert!(b.contains(line), "{line} in {b}");
         }
+    }
+
+    #[test]
+    fn the_crowd_draws_four_times_its_samples_the_robot_plain_ones() {
+        let load = |task, set: &[&str]| {
+            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+            TrainConfig::load(task, None, &set)
+        };
+        assert_eq!(load(Task::Crowd, &[]).unwrap().eval.draws(), 80);
+        assert_eq!(load(Task::Robot, &[]).unwrap().eval.draws(), 20);
+        let five = load(Task::Crowd, &["eval.samples=5", "eval.oversample=3"]).unwrap();
+        assert_eq!(five.eval.draws(), 15);
+        let refused = load(Task::Crowd, &["eval.oversample=0"])
+            .unwrap_err()
+            .to_string();
+        assert!(refused.contains("eval.oversample = 0"), "{refused}");
+        // A config written before the setting existed draws plainly.
+        let mut old = toml::Table::try_from(TrainConfig::default()).unwrap();
+        old["eval"].as_table_mut().unwrap().remove("oversample");
+        let old: TrainConfig = old.try_into().unwrap();
+        assert_eq!(old.eval.oversample, 1);
     }
 
     #[test]

@@ -1015,8 +1015,16 @@ fn cv_sampled_note(folds: &[FoldResults], best: &str, samples: usize) -> String 
             })
         })
         .collect();
+    let draws = folds.first().map_or(samples, |f| f.config.eval.draws());
+    let kept = if draws > samples {
+        format!(
+            " Each sampler draws {draws} rollouts and keeps the {samples} that cover them best (the first draw, then greedy k-medoids on the mean distance between paths; nothing of the truth is read), so its samples spread over its draws rather than cluster where they are densest; the 2-sigma coverage and NLL are those of the kept samples' spread."
+        )
+    } else {
+        String::new()
+    };
     format!(
-        "Best-of-K rule: every `{best}` number is the per-agent minimum over the {samples} samples (ADE's and FDE's minimum each), averaged as the protocol averages. `cv_sampled` is the honest anchor for it: constant velocity with {samples} rollouts whose heading is turned by a normal draw and whose speed is scaled by a log-normal one, both spreads fitted on the fold's training split (never its test scenes; fold, protocol: heading sigma, log-speed sigma over the moving agent-windows fitted on): {}. Its `@mean` is plain constant velocity.",
+        "Best-of-K rule: every `{best}` number is the per-agent minimum over the {samples} samples (ADE's and FDE's minimum each), averaged as the protocol averages.{kept} `cv_sampled` is the honest anchor for it: constant velocity with {samples} rollouts whose heading is turned by a normal draw and whose speed is scaled by a log-normal one, both spreads fitted on the fold's training split (never its test scenes; fold, protocol: heading sigma, log-speed sigma over the moving agent-windows fitted on): {}. Its `@mean` is plain constant velocity.",
         if fitted.is_empty() {
             "none fitted".to_string()
         } else {

@@ -214,7 +214,7 @@ fn forecasts(
                 latents: &scene.latents,
                 max_agents: config.max_agents,
                 d_noise: trained.d_noise,
-                samples: config.eval.samples,
+                samples: config.eval.draws(),
                 temperature,
                 future_frames: config.eval.future_frames,
                 mirror: config.eval.mirror,
@@ -228,7 +228,7 @@ fn forecasts(
                 }),
                 device: &device,
             };
-            pooled_forecasts(
+            let drawn = pooled_forecasts(
                 scene,
                 windows,
                 &p,
@@ -236,27 +236,60 @@ fn forecasts(
                 config.seed,
                 model.name(),
                 reporter,
-            )?
+            )?;
+            kept(drawn, config.eval.samples)
         }
         Model::ConstVel => baseline_forecasts(windows, rdb_eval::constant_velocity),
         Model::Linear => baseline_forecasts(windows, rdb_eval::linear_fit),
         Model::Still => baseline_forecasts(windows, rdb_eval::stand_still),
-        Model::CvSampled(noise) => windows
-            .iter()
-            .map(|w| {
-                let seed = window_seed(config.seed, &scene.name, model.name(), w.start);
-                let mut rng = ChaCha8Rng::seed_from_u64(seed);
-                w.agents
-                    .iter()
-                    .map(|a| {
-                        rdb_eval::cv_sampled(a, w.steps, &noise, config.eval.samples, &mut rng)
-                    })
-                    .collect()
-            })
-            .collect(),
+        Model::CvSampled(noise) => kept(
+            cv_sampled_forecasts(scene, windows, &noise, config, model.name()),
+            config.eval.samples,
+        ),
     };
     reporter.predict_done();
     Ok(out)
+}
+
+/// `cv_sampled`'s forecast of every agent of every window, `eval.draws()`
+/// rollouts each, every window seeded from (seed, scene, model, window).
+fn cv_sampled_forecasts(
+    scene: &EvalScene,
+    windows: &[Window],
+    noise: &rdb_eval::CvNoise,
+    config: &TrainConfig,
+    model: &str,
+) -> Vec<Vec<Forecast>> {
+    windows
+        .iter()
+        .map(|w| {
+            let seed = window_seed(config.seed, &scene.name, model, w.start);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            w.agents
+                .iter()
+                .map(|a| rdb_eval::cv_sampled(a, w.steps, noise, config.eval.draws(), &mut rng))
+                .collect()
+        })
+        .collect()
+}
+
+/// Each forecast with `keep` of its draws ([`predict::kept`]); as they are
+/// when they hold no more.
+fn kept(forecasts: Vec<Vec<Forecast>>, keep: usize) -> Vec<Vec<Forecast>> {
+    forecasts
+        .into_par_iter()
+        .map(|w| {
+            w.into_iter()
+                .map(|f| {
+                    if f.samples.len() > keep {
+                        predict::kept(f, keep)
+                    } else {
+                        f
+                    }
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// A deterministic baseline's forecast of every agent of every window.
@@ -756,13 +789,21 @@ fn temperature_sweep(
         .into_iter()
         .step_by(stride)
         .collect();
-    let own: Option<Vec<Vec<Forecast>>> = own.map(|f| f.into_iter().step_by(stride).collect());
+    // The curve is D's temperature's: plain draws at every temperature
+    // (covering draws, `eval.oversample`, would multiply its cost), and so the
+    // report's own forecasts serve only when they are plain too.
+    let plain = config.eval.draws() == config.eval.samples;
+    let own: Option<Vec<Vec<Forecast>>> = own
+        .filter(|_| plain)
+        .map(|f| f.into_iter().step_by(stride).collect());
+    let mut config = config.clone();
+    config.eval.oversample = 1;
     let horizon = protocol.max_horizon();
     let mut out = Vec::new();
     for &tau in &config.eval.temperature_sweep {
         let f = match &own {
             Some(f) if tau == config.eval.temperature => f.clone(),
-            _ => forecasts(scene, &windows, model, models, config, tau, reporter)?,
+            _ => forecasts(scene, &windows, model, models, &config, tau, reporter)?,
         };
         let score = |pick| {
             let mut a = Accumulator::default();

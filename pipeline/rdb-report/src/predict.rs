@@ -726,6 +726,19 @@ pub(crate) fn pooled(forecasts: Vec<Forecast>, samples: usize) -> Forecast {
     f
 }
 
+/// `f` with `keep` of its draws as its samples, those that cover all of
+/// them best ([`rdb_eval::covering`]; the first draw stays first), and its
+/// Gaussians, if it has any, spread from those it keeps: the forecast is
+/// what it delivers.
+pub(crate) fn kept(mut f: Forecast, keep: usize) -> Forecast {
+    let chosen = rdb_eval::covering(&f.samples, keep);
+    f.samples = chosen.iter().map(|&i| f.samples[i].clone()).collect();
+    if !f.gaussians.is_empty() {
+        f.gaussians = spread_about(&f.mean, &f.samples);
+    }
+    f
+}
+
 /// [`pooled`]'s mean and samples, without Gaussians.
 fn pool(forecasts: Vec<Forecast>, samples: usize) -> Forecast {
     let n = forecasts.len().max(1) as f64;
@@ -1142,6 +1155,34 @@ mod tests {
             (alone.mean, alone.samples),
             (forecast(1.0, 3).mean, forecast(1.0, 3).samples)
         );
+    }
+
+    #[test]
+    fn a_kept_forecast_delivers_its_covering_draws_and_their_spread() {
+        // Six draws, five of them near one path: three kept cover both.
+        let ends = [1.0, 1.01, 1.02, 1.03, 1.04, -1.0];
+        let f = Forecast {
+            samples: ends.iter().map(|&y| vec![[1.0, y]]).collect(),
+            mean: vec![[1.0, 0.5]],
+            gaussians: vec![Gaussian {
+                sigma: [1.0, 1.0],
+                rho: 0.0,
+            }],
+        };
+        let k = kept(f.clone(), 3);
+        let chosen = rdb_eval::covering(&f.samples, 3);
+        assert_eq!(chosen[0], 0);
+        assert!(chosen.contains(&5), "{chosen:?}");
+        let want: Vec<_> = chosen.iter().map(|&i| f.samples[i].clone()).collect();
+        assert_eq!(k.samples, want);
+        assert_eq!(k.mean, f.mean);
+        assert_eq!(k.gaussians, spread_about(&f.mean, &want));
+        // A forecast without a distribution gets none.
+        let plain = Forecast {
+            gaussians: Vec::new(),
+            ..f
+        };
+        assert!(kept(plain, 3).gaussians.is_empty());
     }
 
     #[test]

@@ -405,7 +405,7 @@ pub fn transfer(
             latents: latents.get(&(plan.r as u8)).unwrap_or(&scene.latents),
             max_agents: plan.max_agents,
             d_noise: plan.d_noise,
-            samples,
+            samples: config.eval.draws(),
             temperature: config.eval.temperature,
             future_frames: config.eval.future_frames,
             mirror: config.eval.mirror,
@@ -427,7 +427,9 @@ pub fn transfer(
         };
         let with_agents = windows.iter().filter(|w| !w.agents.is_empty()).count();
         reporter.predict_started(&scene.name, row, with_agents * plan.b.len());
-        let f = crate::pooled_forecasts(&scene, &windows, &p, plan.b, config.seed, row, reporter)?;
+        let drawn =
+            crate::pooled_forecasts(&scene, &windows, &p, plan.b, config.seed, row, reporter)?;
+        let f = crate::kept(drawn, samples);
         reporter.predict_done();
         for (variant, pick) in crate::variants_of(row, true, samples) {
             for &h in protocol.horizons() {
