@@ -2,8 +2,9 @@
 the calibration of RDB per fold and protocol at 12 steps, and how many folds
 RDB's single prediction is at least as good as B(s)'s ("the scene modules help").
 
-usage: python3 32-compare.py BEFORE_RUN_DIR AFTER_RUN_DIR
-(ADE; each run directory holds the metrics.json of `rdb report --fold all`)
+usage: python3 32-compare.py BEFORE_RUN_DIR AFTER_RUN_DIR [MODEL,MODEL,...]
+(ADE; each run directory holds the metrics.json of `rdb report --fold all`;
+the optional third argument replaces the model columns)
 """
 import json
 import sys
@@ -22,15 +23,16 @@ def cell(m: dict, protocol: str, fold: str, model: str) -> float:
 
 def main() -> None:
     before, after = load(sys.argv[1]), load(sys.argv[2])
+    columns = sys.argv[3].split(",") if len(sys.argv) > 3 else COLUMNS
     for protocol in ["paper", "benchmark"]:
         folds = sorted(f for f in after[protocol] if f != "average") + ["average"]
         print(f"\n{protocol}, 12 steps, ADE (before -> after)")
-        print("| fold | " + " | ".join(COLUMNS) + " | rdb 2-sigma | rdb NLL |")
-        print("|---|" + "---|" * (len(COLUMNS) + 2))
+        print("| fold | " + " | ".join(columns) + " | rdb 2-sigma | rdb NLL |")
+        print("|---|" + "---|" * (len(columns) + 2))
         helps = [0, 0]
         for fold in folds:
             cells = []
-            for model in COLUMNS:
+            for model in columns:
                 a, b = cell(before, protocol, fold, model), cell(after, protocol, fold, model)
                 cells.append(f"{a:.3f} -> {b:.3f}" if abs(a - b) > 5e-4 else f"{a:.3f}")
             cover = [100 * m[protocol][fold]["rdb"]["12"]["coverage_2sigma"] for m in (before, after)]
