@@ -273,22 +273,11 @@ fn cv_sampled_forecasts(
         .collect()
 }
 
-/// Each forecast with `keep` of its draws ([`predict::kept`]); as they are
-/// when they hold no more.
+/// Each forecast with `keep` of its draws ([`predict::kept`]).
 fn kept(forecasts: Vec<Vec<Forecast>>, keep: usize) -> Vec<Vec<Forecast>> {
     forecasts
         .into_par_iter()
-        .map(|w| {
-            w.into_iter()
-                .map(|f| {
-                    if f.samples.len() > keep {
-                        predict::kept(f, keep)
-                    } else {
-                        f
-                    }
-                })
-                .collect()
-        })
+        .map(|w| w.into_iter().map(|f| predict::kept(f, keep)).collect())
         .collect()
 }
 
@@ -792,7 +781,7 @@ fn temperature_sweep(
     // The curve is D's temperature's: plain draws at every temperature
     // (covering draws, `eval.oversample`, would multiply its cost), and so the
     // report's own forecasts serve only when they are plain too.
-    let plain = config.eval.draws() == config.eval.samples;
+    let plain = config.eval.oversample == 1;
     let own: Option<Vec<Vec<Forecast>>> = own
         .filter(|_| plain)
         .map(|f| f.into_iter().step_by(stride).collect());

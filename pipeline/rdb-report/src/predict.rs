@@ -729,10 +729,17 @@ pub(crate) fn pooled(forecasts: Vec<Forecast>, samples: usize) -> Forecast {
 /// `f` with `keep` of its draws as its samples, those that cover all of
 /// them best ([`rdb_eval::covering`]; the first draw stays first), and its
 /// Gaussians, if it has any, spread from those it keeps: the forecast is
-/// what it delivers.
+/// what it delivers. As it is when it holds no more than `keep`.
 pub(crate) fn kept(mut f: Forecast, keep: usize) -> Forecast {
+    if f.samples.len() <= keep {
+        return f;
+    }
     let chosen = rdb_eval::covering(&f.samples, keep);
-    f.samples = chosen.iter().map(|&i| f.samples[i].clone()).collect();
+    let mut draws = std::mem::take(&mut f.samples);
+    f.samples = chosen
+        .iter()
+        .map(|&i| std::mem::take(&mut draws[i]))
+        .collect();
     if !f.gaussians.is_empty() {
         f.gaussians = spread_about(&f.mean, &f.samples);
     }
