@@ -237,14 +237,14 @@ fn forecasts(
                 model.name(),
                 reporter,
             )?;
-            kept(drawn, config.eval.samples)
+            finished(drawn, |f| predict::delivered(f, config.eval.samples))
         }
         Model::ConstVel => baseline_forecasts(windows, rdb_eval::constant_velocity),
         Model::Linear => baseline_forecasts(windows, rdb_eval::linear_fit),
         Model::Still => baseline_forecasts(windows, rdb_eval::stand_still),
-        Model::CvSampled(noise) => kept(
+        Model::CvSampled(noise) => finished(
             cv_sampled_forecasts(scene, windows, &noise, config, model.name()),
-            config.eval.samples,
+            |f| predict::kept(f, config.eval.samples),
         ),
     };
     reporter.predict_done();
@@ -273,11 +273,14 @@ fn cv_sampled_forecasts(
         .collect()
 }
 
-/// Each forecast with `keep` of its draws ([`predict::kept`]).
-fn kept(forecasts: Vec<Vec<Forecast>>, keep: usize) -> Vec<Vec<Forecast>> {
+/// `finish` applied to every forecast, windows in parallel.
+fn finished(
+    forecasts: Vec<Vec<Forecast>>,
+    finish: impl Fn(Forecast) -> Forecast + Sync,
+) -> Vec<Vec<Forecast>> {
     forecasts
         .into_par_iter()
-        .map(|w| w.into_iter().map(|f| predict::kept(f, keep)).collect())
+        .map(|w| w.into_iter().map(&finish).collect())
         .collect()
 }
 

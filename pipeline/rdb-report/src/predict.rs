@@ -234,9 +234,9 @@ impl Predictor<'_> {
 
     /// Forecasts every agent of each window in B's space (`coords`): `samples`
     /// stochastic rollouts, and one greedy rollout (B's means and D's most
-    /// probable component fed back) as the single prediction, whose Gaussian
-    /// at each step is the samples' spread about it. Windows must share their
-    /// number of observed and predicted steps.
+    /// probable component fed back) as the single prediction, without
+    /// Gaussians ([`delivered`] spreads them from the samples kept).
+    /// Windows must share their number of observed and predicted steps.
     ///
     /// The warm-up on the observed steps is the same for every rollout of a
     /// window, so D and B run it once per window and each rollout starts
@@ -251,11 +251,7 @@ impl Predictor<'_> {
         Ok((windows.iter().zip(forecasts))
             .map(|(w, f)| {
                 (w.agents.iter().zip(f))
-                    .map(|(a, f)| {
-                        let mut f = toward_cv(f, a, self.shrink);
-                        f.gaussians = spread_about(&f.mean, &f.samples);
-                        f
-                    })
+                    .map(|(a, f)| toward_cv(f, a, self.shrink))
                     .collect()
             })
             .collect())
@@ -708,46 +704,18 @@ impl Layout {
 /// The forecast of two rollouts of one agent, each B's mirror image of the
 /// other's: the midpoint of their single predictions, and their samples
 /// taken in turn (the first is `a`'s first), as many as `a` has; `a`'s own
-/// when `b` has none (`eval.mirror = "single"`). No Gaussians: `predict`
-/// spreads them about the path it shrinks.
+/// when `b` has none (`eval.mirror = "single"`).
 fn halves(a: Forecast, b: Forecast) -> Forecast {
     let n = a.samples.len();
-    pool(vec![a, b], n)
+    pooled(vec![a, b], n)
 }
 
 /// One agent's forecast from several of its forecasts (Bs of one kind, or a
-/// B and its mirror image): the mean of their single predictions, `samples`
-/// of their samples taken in turn (the first forecast's first, then the
-/// second's first, ...; those with fewer drop out), and the Gaussians of
-/// that pool about that mean.
+/// B and its mirror image): the mean of their single predictions and
+/// `samples` of their samples taken in turn (the first forecast's first,
+/// then the second's first, ...; those with fewer drop out), without
+/// Gaussians.
 pub(crate) fn pooled(forecasts: Vec<Forecast>, samples: usize) -> Forecast {
-    let mut f = pool(forecasts, samples);
-    f.gaussians = spread_about(&f.mean, &f.samples);
-    f
-}
-
-/// `f` with `keep` of its draws as its samples, those that cover all of
-/// them best ([`rdb_eval::covering`]; the first draw stays first), and its
-/// Gaussians, if it has any, spread from those it keeps: the forecast is
-/// what it delivers. As it is when it holds no more than `keep`.
-pub(crate) fn kept(mut f: Forecast, keep: usize) -> Forecast {
-    if f.samples.len() <= keep {
-        return f;
-    }
-    let chosen = rdb_eval::covering(&f.samples, keep);
-    let mut draws = std::mem::take(&mut f.samples);
-    f.samples = chosen
-        .iter()
-        .map(|&i| std::mem::take(&mut draws[i]))
-        .collect();
-    if !f.gaussians.is_empty() {
-        f.gaussians = spread_about(&f.mean, &f.samples);
-    }
-    f
-}
-
-/// [`pooled`]'s mean and samples, without Gaussians.
-fn pool(forecasts: Vec<Forecast>, samples: usize) -> Forecast {
     let n = forecasts.len().max(1) as f64;
     let steps = forecasts.first().map_or(0, |f| f.mean.len());
     let mean: Vec<[f64; 2]> = (0..steps)
@@ -779,6 +747,31 @@ fn pool(forecasts: Vec<Forecast>, samples: usize) -> Forecast {
         samples: taken,
         mean,
     }
+}
+
+/// A learned B's forecast as the report scores and logs it: `keep` of its
+/// draws ([`kept`]) and the Gaussian of each step of its single prediction,
+/// the kept samples' spread about it.
+pub(crate) fn delivered(f: Forecast, keep: usize) -> Forecast {
+    let mut f = kept(f, keep);
+    f.gaussians = spread_about(&f.mean, &f.samples);
+    f
+}
+
+/// `f` with `keep` of its draws as its samples, those that cover all of
+/// them best ([`rdb_eval::covering`]; the first draw stays first); as it is
+/// when it holds no more than `keep`.
+pub(crate) fn kept(mut f: Forecast, keep: usize) -> Forecast {
+    if f.samples.len() <= keep {
+        return f;
+    }
+    let chosen = rdb_eval::covering(&f.samples, keep);
+    let mut draws = std::mem::take(&mut f.samples);
+    f.samples = chosen
+        .iter()
+        .map(|&i| std::mem::take(&mut draws[i]))
+        .collect();
+    f
 }
 
 /// `f` with its single prediction drawn the share `shrink` of the way to
@@ -1072,10 +1065,6 @@ mod tests {
             }
             assert_eq!(cv[k].mean.len(), window.steps);
             assert_eq!(half[k].samples, own[k].samples);
-            assert_eq!(
-                half[k].gaussians,
-                spread_about(&half[k].mean, &own[k].samples)
-            );
         }
     }
 
@@ -1152,7 +1141,7 @@ mod tests {
             firsts,
             [[1.0, 0.0], [3.0, 0.0], [1.0, 1.0], [3.0, 1.0], [1.0, 2.0]]
         );
-        assert_eq!(f.gaussians, spread_about(&f.mean, &f.samples));
+        assert!(f.gaussians.is_empty());
         // One with fewer samples drops out; one alone is itself.
         let short = pooled(vec![forecast(1.0, 3), forecast(3.0, 1)], 4);
         assert_eq!(short.samples.len(), 4);
@@ -1165,31 +1154,26 @@ mod tests {
     }
 
     #[test]
-    fn a_kept_forecast_delivers_its_covering_draws_and_their_spread() {
+    fn a_delivered_forecast_keeps_its_covering_draws_and_their_spread() {
         // Six draws, five of them near one path: three kept cover both.
         let ends = [1.0, 1.01, 1.02, 1.03, 1.04, -1.0];
         let f = Forecast {
             samples: ends.iter().map(|&y| vec![[1.0, y]]).collect(),
             mean: vec![[1.0, 0.5]],
-            gaussians: vec![Gaussian {
-                sigma: [1.0, 1.0],
-                rho: 0.0,
-            }],
+            gaussians: Vec::new(),
         };
-        let k = kept(f.clone(), 3);
         let chosen = rdb_eval::covering(&f.samples, 3);
         assert_eq!(chosen[0], 0);
         assert!(chosen.contains(&5), "{chosen:?}");
         let want: Vec<_> = chosen.iter().map(|&i| f.samples[i].clone()).collect();
-        assert_eq!(k.samples, want);
-        assert_eq!(k.mean, f.mean);
-        assert_eq!(k.gaussians, spread_about(&f.mean, &want));
-        // A forecast without a distribution gets none.
-        let plain = Forecast {
-            gaussians: Vec::new(),
-            ..f
-        };
-        assert!(kept(plain, 3).gaussians.is_empty());
+        let k = kept(f.clone(), 3);
+        assert_eq!((&k.samples, &k.mean), (&want, &f.mean));
+        assert!(k.gaussians.is_empty());
+        let d = delivered(f.clone(), 3);
+        assert_eq!(d.samples, want);
+        assert_eq!(d.gaussians, spread_about(&f.mean, &want));
+        // With no more draws than it keeps, its samples are its own.
+        assert_eq!(delivered(f.clone(), 6).samples, f.samples);
     }
 
     #[test]

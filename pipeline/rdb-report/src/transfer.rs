@@ -429,7 +429,7 @@ pub fn transfer(
         reporter.predict_started(&scene.name, row, with_agents * plan.b.len());
         let drawn =
             crate::pooled_forecasts(&scene, &windows, &p, plan.b, config.seed, row, reporter)?;
-        let f = crate::kept(drawn, samples);
+        let f = crate::finished(drawn, |f| crate::predict::delivered(f, samples));
         reporter.predict_done();
         for (variant, pick) in crate::variants_of(row, true, samples) {
             for &h in protocol.horizons() {
