@@ -1,6 +1,6 @@
 """Experiment 36's validation table: best of 20 from N draws, the first 20 or
 the 20 that cover the N best, read from review logs of reports that kept
-every draw (`--set eval.samples=100`).
+every draw (`--set eval.samples=100 --set eval.oversample=1`).
 
 usage:
     .venv/bin/python 36-covering.py RUN_DIR...

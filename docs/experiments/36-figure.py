@@ -1,6 +1,6 @@
 """Experiment 36's figure: one agent's 100 draws, the first 20 and the 20
 that cover them (`rdb_eval::covering`), from a review log written with
-`--set eval.samples=100`.
+`--set eval.samples=100 --set eval.oversample=1`.
 
 usage:
     python3 36-figure.py REVIEW_LOG OUT.png [WINDOW:AGENT ...]
