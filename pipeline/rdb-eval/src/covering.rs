@@ -1,13 +1,11 @@
 //! Which of a sampler's draws a forecast keeps when it draws more than it
 //! delivers.
 
+use crate::metrics::dist;
+
 /// The mean distance between two paths' positions over their steps.
 fn apart(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
-    let sum: f64 = a
-        .iter()
-        .zip(b)
-        .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
-        .sum();
+    let sum: f64 = a.iter().zip(b).map(|(p, q)| dist(*p, *q)).sum();
     sum / a.len().max(1) as f64
 }
 

@@ -113,7 +113,8 @@ impl Accumulator {
     }
 }
 
-fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+/// The distance between two positions.
+pub(crate) fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
