@@ -6,8 +6,8 @@
 //! gears so that the visiting order runs clockwise around the table, the
 //! fifth anticlockwise; the untied layouts ([`Layouts::Untied`]) train on
 //! orders that turn both ways, so that colour order and turning direction
-//! come apart, and the drawn layouts ([`Layouts::Drawn`]) on sixteen such
-//! orders drawn from the seed.
+//! come apart, and the drawn layouts ([`Layouts::Drawn`]) on sixteen (or
+//! [`SimConfig::drawn`]) such orders drawn from the seed.
 //! Each configuration is written as the MCAP recording a robot logger would
 //! produce: a camera channel of `foxglove.RawImage` and a gripper position
 //! channel in pixels. Everything is drawn from the seed: same seed, same bytes.
@@ -56,16 +56,19 @@ pub enum Layouts {
     /// the way round (`untied_acw`), as the paper's: only the colour rule
     /// reaches the test.
     Untied,
-    /// [`DRAWN_CONFIGURATIONS`] training configurations whose colour orders
-    /// are drawn from the seed among the mixed ones (`drawn01`..), each with
-    /// a quarter of an untied configuration's frames, tested on the untied
-    /// family's own `untied_acw`: so many layouts that memorising each
-    /// costs more than reading the colours.
+    /// [`SimConfig::drawn`] training configurations whose colour orders
+    /// are drawn from the seed among the mixed ones (`drawn01`..), sharing
+    /// the untied family's training frames, tested on the untied family's
+    /// own `untied_acw`: so many layouts that memorising each costs more
+    /// than reading the colours.
     Drawn,
 }
 
-/// Training configurations of [`Layouts::Drawn`].
+/// Training configurations of [`Layouts::Drawn`] by default.
 pub const DRAWN_CONFIGURATIONS: usize = 16;
+
+/// The most drawn training configurations: their names have two digits.
+pub const MAX_DRAWN_CONFIGURATIONS: usize = 99;
 
 /// The rng stream of the test configuration, the same in every family so
 /// that the untied and drawn families share it.
@@ -78,14 +81,6 @@ impl Layouts {
             Self::Paper => "paper",
             Self::Untied => "untied",
             Self::Drawn => "drawn",
-        }
-    }
-
-    /// How many training configurations the family has.
-    pub fn training_configurations(self) -> usize {
-        match self {
-            Self::Paper | Self::Untied => 4,
-            Self::Drawn => DRAWN_CONFIGURATIONS,
         }
     }
 
@@ -172,6 +167,9 @@ pub struct SimConfig {
     pub speed: f64,
     /// The family of table layouts.
     pub layouts: Layouts,
+    /// Training configurations of [`Layouts::Drawn`], 1 to
+    /// [`MAX_DRAWN_CONFIGURATIONS`]; the other families have four.
+    pub drawn: usize,
 }
 
 impl Default for SimConfig {
@@ -184,6 +182,17 @@ impl Default for SimConfig {
             hover_steps: 6,
             speed: 3.5,
             layouts: Layouts::Paper,
+            drawn: DRAWN_CONFIGURATIONS,
+        }
+    }
+}
+
+impl SimConfig {
+    /// How many training configurations the family has.
+    pub fn training_configurations(&self) -> usize {
+        match self.layouts {
+            Layouts::Paper | Layouts::Untied => 4,
+            Layouts::Drawn => self.drawn,
         }
     }
 }
@@ -205,7 +214,7 @@ pub struct Configuration {
 /// A family's configurations, the test one last: the gears on a jittered
 /// ring, each colour at its slot of [`Layouts`].
 pub fn configurations(sim: &SimConfig) -> Vec<Configuration> {
-    let n = sim.layouts.training_configurations();
+    let n = sim.training_configurations();
     // The drawn family's streams start after the test's, so that no training
     // configuration shares the test's ring.
     let first = match sim.layouts {
@@ -700,6 +709,27 @@ mod tests {
         // Same seed, same layouts.
         let again = configurations(&drawn);
         assert!(configs.iter().zip(&again).all(|(x, y)| x.gears == y.gears));
+    }
+
+    #[test]
+    fn more_drawn_layouts_extend_the_sixteen_and_share_their_frames() {
+        let sixteen = SimConfig {
+            layouts: Layouts::Drawn,
+            ..SimConfig::default()
+        };
+        let many = SimConfig {
+            drawn: 64,
+            ..sixteen.clone()
+        };
+        let (a, b) = (configurations(&sixteen), configurations(&many));
+        assert_eq!(b.len(), 65);
+        assert_eq!(b[63].name, "drawn64");
+        assert!(a[..16].iter().zip(&b).all(|(x, y)| x.gears == y.gears));
+        assert!(b[..64].iter().all(|c| c.frames == many.frames * 4 / 64));
+        assert!(b[..64].iter().all(|c| order(c, many.size) == "mixed"));
+        // The test configuration is the same whatever the count.
+        assert_eq!(a[16].gears, b[64].gears);
+        assert_eq!(a[16].frames, b[64].frames);
     }
 
     #[test]

@@ -30,17 +30,29 @@ pub(crate) struct RobotArgs {
     /// such orders drawn from the seed); docs/robot.md.
     #[arg(long, default_value = "paper")]
     layouts: rdb_sim::Layouts,
+    /// How many training configurations `--layouts drawn` draws (16 by
+    /// default); they share the training frames.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=rdb_sim::MAX_DRAWN_CONFIGURATIONS as u64))]
+    drawn: Option<u64>,
 }
 
 impl SimulateCommand {
     pub(crate) fn run(self) -> anyhow::Result<()> {
         let SimulateCommand::Robot(args) = self;
+        if args.drawn.is_some() && args.layouts != rdb_sim::Layouts::Drawn {
+            anyhow::bail!(
+                "--drawn sets how many layouts `--layouts drawn` draws; the {} layouts are fixed",
+                args.layouts.name()
+            );
+        }
+        let defaults = rdb_sim::SimConfig::default();
         let sim = rdb_sim::SimConfig {
             seed: args.seed,
             frames: args.frames,
             size: args.size,
             layouts: args.layouts,
-            ..rdb_sim::SimConfig::default()
+            drawn: args.drawn.map_or(defaults.drawn, |n| n as usize),
+            ..defaults
         };
         let started = std::time::Instant::now();
         let paths = rdb_sim::simulate_all(&args.out, &sim)
