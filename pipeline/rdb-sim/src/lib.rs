@@ -67,8 +67,8 @@ pub enum Layouts {
 /// Training configurations of [`Layouts::Drawn`] by default.
 pub const DRAWN_CONFIGURATIONS: usize = 16;
 
-/// The most drawn training configurations: their names have two digits.
-pub const MAX_DRAWN_CONFIGURATIONS: usize = 99;
+/// The most drawn training configurations.
+pub const MAX_DRAWN_CONFIGURATIONS: usize = 256;
 
 /// The rng stream of the test configuration, the same in every family so
 /// that the untied and drawn families share it.
@@ -153,10 +153,13 @@ impl std::str::FromStr for Layouts {
 pub struct SimConfig {
     /// Seed of every random draw.
     pub seed: u64,
-    /// Frames of the test configuration, and of the training ones together
-    /// divided by four (the paper's and the untied families' four training
-    /// configurations have this many each).
+    /// Frames of the test configuration, and by default of the training
+    /// ones together divided by four (the paper's and the untied families'
+    /// four training configurations have this many each).
     pub frames: usize,
+    /// Frames the training configurations share, when not four times
+    /// `frames`: more drawn layouts need more frames for as many windows.
+    pub training_frames: Option<usize>,
     /// Side of the square camera image in pixels.
     pub size: u32,
     /// Camera rate.
@@ -177,6 +180,7 @@ impl Default for SimConfig {
         Self {
             seed: 7,
             frames: 1000,
+            training_frames: None,
             size: 128,
             fps: 10.0,
             hover_steps: 6,
@@ -188,6 +192,11 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
+    /// Frames the training configurations share.
+    pub fn training_frames(&self) -> usize {
+        self.training_frames.unwrap_or(4 * self.frames)
+    }
+
     /// How many training configurations the family has.
     pub fn training_configurations(&self) -> usize {
         match self.layouts {
@@ -228,7 +237,7 @@ pub fn configurations(sim: &SimConfig) -> Vec<Configuration> {
             Configuration {
                 name: sim.layouts.training_name(i),
                 layouts: sim.layouts,
-                frames: sim.frames * 4 / n,
+                frames: sim.training_frames() / n,
                 gears: ring(sim, slots, &mut rng),
             }
         })
@@ -730,6 +739,15 @@ mod tests {
         // The test configuration is the same whatever the count.
         assert_eq!(a[16].gears, b[64].gears);
         assert_eq!(a[16].frames, b[64].frames);
+        // More frames to share, the same layouts and test.
+        let longer = SimConfig {
+            training_frames: Some(8000),
+            ..many.clone()
+        };
+        let c = configurations(&longer);
+        assert!(c[..64].iter().all(|c| c.frames == 125));
+        assert!(b.iter().zip(&c).all(|(x, y)| x.gears == y.gears));
+        assert_eq!(c[64].frames, b[64].frames);
     }
 
     #[test]

@@ -22,6 +22,9 @@ pub(crate) struct RobotArgs {
     /// Frames of the test configuration; the training ones share four times as many.
     #[arg(long, default_value_t = rdb_sim::SimConfig::default().frames)]
     frames: usize,
+    /// Frames the training configurations share (default four times --frames).
+    #[arg(long)]
+    training_frames: Option<usize>,
     /// Camera image side in pixels.
     #[arg(long, default_value_t = rdb_sim::SimConfig::default().size)]
     size: u32,
@@ -31,7 +34,7 @@ pub(crate) struct RobotArgs {
     #[arg(long, default_value = "paper")]
     layouts: rdb_sim::Layouts,
     /// How many training configurations `--layouts drawn` draws (16 by
-    /// default); they share the training frames.
+    /// default, at most 256); they share the training frames.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=rdb_sim::MAX_DRAWN_CONFIGURATIONS as u64))]
     drawn: Option<u64>,
 }
@@ -49,11 +52,19 @@ impl SimulateCommand {
         let sim = rdb_sim::SimConfig {
             seed: args.seed,
             frames: args.frames,
+            training_frames: args.training_frames,
             size: args.size,
             layouts: args.layouts,
             drawn: args.drawn.map_or(defaults.drawn, |n| n as usize),
             ..defaults
         };
+        if sim.training_frames() < sim.training_configurations() {
+            anyhow::bail!(
+                "{} training frames cannot be shared by {} configurations: pass more --training-frames",
+                sim.training_frames(),
+                sim.training_configurations()
+            );
+        }
         let started = std::time::Instant::now();
         let paths = rdb_sim::simulate_all(&args.out, &sim)
             .with_context(|| format!("simulating into {}", args.out.display()))?;
