@@ -370,6 +370,47 @@ fn real_video_frames_are_decoded_and_a_missing_frame_is_an_error() {
 }
 
 #[test]
+fn drawn_layouts_by_count_and_their_refusals() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out_dir = tmp.path().join("drawn");
+    let sim = |extra: &[&str]| -> Vec<String> {
+        let all = [&["simulate", "robot", "--out", s(&out_dir)][..], extra].concat();
+        all.into_iter().map(String::from).collect()
+    };
+    let out = ok_owned(&sim(&[
+        "--layouts",
+        "drawn",
+        "--drawn",
+        "3",
+        "--frames",
+        "40",
+        "--training-frames",
+        "90",
+    ]));
+    assert!(out.contains("4 recordings"), "{out}");
+    for name in ["drawn01", "drawn02", "drawn03", "untied_acw"] {
+        assert!(out_dir.join(format!("{name}.mcap")).is_file(), "{name}");
+    }
+    assert!(!out_dir.join("drawn04.mcap").exists());
+    let log = rdb_log::McapRecording::open(&out_dir.join("drawn02.mcap")).unwrap();
+    assert_eq!(log.messages("/gripper/position").unwrap().len(), 30);
+
+    let err = fails_owned(&sim(&["--drawn", "3"]));
+    assert!(err.contains("--drawn") && err.contains("paper"), "{err}");
+    let err = fails_owned(&sim(&["--layouts", "drawn", "--drawn", "300"]));
+    assert!(err.contains("300"), "{err}");
+    let err = fails_owned(&sim(&[
+        "--layouts",
+        "drawn",
+        "--drawn",
+        "3",
+        "--training-frames",
+        "2",
+    ]));
+    assert!(err.contains("--training-frames"), "{err}");
+}
+
+#[test]
 fn robot_recording_to_log_and_bad_recordings() {
     let tmp = tempfile::tempdir().unwrap();
     let robot = tmp.path().join("robot");

@@ -35,8 +35,8 @@ pub(crate) struct RobotArgs {
     layouts: rdb_sim::Layouts,
     /// How many training configurations `--layouts drawn` draws (16 by
     /// default, at most 256); they share the training frames.
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=rdb_sim::MAX_DRAWN_CONFIGURATIONS as u64))]
-    drawn: Option<u64>,
+    #[arg(long)]
+    drawn: Option<usize>,
 }
 
 impl SimulateCommand {
@@ -48,6 +48,15 @@ impl SimulateCommand {
                 args.layouts.name()
             );
         }
+        if let Some(n) = args
+            .drawn
+            .filter(|n| !(1..=rdb_sim::MAX_DRAWN_CONFIGURATIONS).contains(n))
+        {
+            anyhow::bail!(
+                "--drawn {n}: expected 1 to {} layouts",
+                rdb_sim::MAX_DRAWN_CONFIGURATIONS
+            );
+        }
         let defaults = rdb_sim::SimConfig::default();
         let sim = rdb_sim::SimConfig {
             seed: args.seed,
@@ -55,7 +64,7 @@ impl SimulateCommand {
             training_frames: args.training_frames,
             size: args.size,
             layouts: args.layouts,
-            drawn: args.drawn.map_or(defaults.drawn, |n| n as usize),
+            drawn: args.drawn.unwrap_or(defaults.drawn),
             ..defaults
         };
         if sim.training_frames() < sim.training_configurations() {
