@@ -4,7 +4,8 @@ what a linear probe reads from h_t, from each run's metrics.json and probe.
 usage:
     python3 37-d-size.py LABEL:RUN_DIR...
 
-Each RUN_DIR is `rdb report --task robot-drawn --fold robot_drawn_acw` and
+Each RUN_DIR is `rdb report --task robot-drawn --fold robot_drawn_acw` (or
+experiment 38's `robot_drawn64_acw`: the run's one robot fold is read) and
 `rdb probe` with the same `--reports`/`--run`. Probe columns are the
 image-axes probe (`scene_frame`): test accuracy of `h` and `s,h`, `h`'s
 train accuracy, and chance (the training majority class on the test).
@@ -13,16 +14,15 @@ import json
 import sys
 from pathlib import Path
 
-FOLD = "robot_drawn_acw"
-
 
 def main() -> None:
     print("| D | `rdb@mean` | `rdb@best20` | `b_lstm@mean` | `still` | probe `h` train | probe `h` test | probe `s,h` test | probe `s` test | chance |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for arg in sys.argv[1:]:
         label, run = arg.split(":", 1)
-        m = json.loads((Path(run) / "metrics.json").read_text())["robot"][FOLD]
-        p = json.loads((Path(run) / "probe" / f"{FOLD}.json").read_text())["scene_frame"]
+        folds = json.loads((Path(run) / "metrics.json").read_text())["robot"]
+        (fold, m), = ((f, v) for f, v in folds.items() if f != "average")
+        p = json.loads((Path(run) / "probe" / f"{fold}.json").read_text())["scene_frame"]
         rows = {r["features"]: r for r in p["rows"]}
         cell = lambda k: f"{m[k]['32']['ade']:.3f} / {m[k]['32']['fde']:.3f}"
         pct = lambda x: f"{100 * x:.1f} %"
