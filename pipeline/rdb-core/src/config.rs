@@ -258,6 +258,17 @@ pub struct DConfig {
     pub condition: DCondition,
     /// Gradient clipping by value.
     pub clip: f64,
+    /// Steps ahead at which D also predicts, from `h_t`, where each agent of
+    /// its conditioning vector will be, so that `h_t` carries where the
+    /// agents go and not only the next frame; 0, the paper's D, predicts
+    /// the next latent alone.
+    #[serde(default)]
+    pub agent_horizon: usize,
+    /// How much the mean distance of those predictions from the agents'
+    /// true displacements (normalised pixels) counts against the mixture's
+    /// NLL, when `agent_horizon` is set.
+    #[serde(default = "BConfig::unit")]
+    pub agent_weight: f64,
     /// Optimisation.
     #[serde(flatten)]
     pub optim: OptimConfig,
@@ -394,6 +405,8 @@ impl Default for TrainConfig {
                 agent_embedding: 100,
                 condition: DCondition::Agents,
                 clip: 1.0,
+                agent_horizon: 0,
+                agent_weight: 1.0,
                 optim: OptimConfig {
                     epochs: 6,
                     batch: 32,
@@ -583,6 +596,12 @@ impl DConfig {
     /// Whether D reads noise in place of the agents (`D_unsup`).
     pub fn noise(&self) -> bool {
         self.condition == DCondition::Noise
+    }
+
+    /// The steps ahead of D's head on the agents' displacements, if it
+    /// has one (`agent_horizon` above 0).
+    pub fn agent_head(&self) -> Option<usize> {
+        (self.agent_horizon > 0).then_some(self.agent_horizon)
     }
 }
 
@@ -874,6 +893,18 @@ impl TrainConfig {
                     "{what}: D sees the test scene's images alone, never its positions, so it must be conditioned on noise (d.condition = \"noise\")"
                 )));
             }
+        }
+        if config.d.agent_horizon > 0 && config.d.noise() {
+            return Err(Error::Config(format!(
+                "d.agent_horizon = {}: D_unsup (d.condition = \"noise\") never sees the agents, so it cannot predict them",
+                config.d.agent_horizon
+            )));
+        }
+        if !(config.d.agent_weight > 0.0 && config.d.agent_weight.is_finite()) {
+            return Err(Error::Config(format!(
+                "d.agent_weight = {}: must be a finite weight above 0",
+                config.d.agent_weight
+            )));
         }
         for (name, p) in [
             ("b.scene_dropout", config.b.scene_dropout),
@@ -1430,6 +1461,30 @@ mod tests {
                 assert_eq!((s.of)(&older.eval, space), s.before, "{name}");
             }
         }
+    }
+
+    #[test]
+    fn the_agents_objective_needs_the_agents_and_a_weight() {
+        let load = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            TrainConfig::load(Task::Crowd, None, &sets)
+        };
+        assert_eq!(load(&[]).unwrap().d.agent_head(), None);
+        let ahead = load(&["d.agent_horizon=12", "d.agent_weight=2"]).unwrap();
+        assert_eq!(
+            (ahead.d.agent_head(), ahead.d.agent_weight),
+            (Some(12), 2.0)
+        );
+        let noise = load(&["d.agent_horizon=12", r#"d.condition="noise""#]).unwrap_err();
+        assert!(
+            noise.to_string().contains("d.agent_horizon = 12"),
+            "{noise}"
+        );
+        let weightless = load(&["d.agent_weight=0"]).unwrap_err();
+        assert!(
+            weightless.to_string().contains("d.agent_weight = 0"),
+            "{weightless}"
+        );
     }
 
     #[test]

@@ -108,6 +108,7 @@ pub fn d_config(config: &TrainConfig) -> MdnRnnConfig {
         .with_mixtures(config.d.mixtures)
         .with_max_agents(config.max_agents)
         .with_agent_embedding(config.d.agent_embedding)
+        .with_agent_horizon(config.d.agent_head())
 }
 
 /// The `Config` of the B reading `inputs` in `space` under the run config.

@@ -731,15 +731,7 @@ impl<'a> FoldRun<'a> {
             upstream.push(adapt_key);
             tables.push(self.test().frames_sha256.as_str());
         }
-        let settings = serde_json::json!({
-            "d": config.d,
-            "seq_len": config.seq_len,
-            "max_agents": config.max_agents,
-            "test_frames": config.d_test_frames,
-            // The test frames D trains on, when it does.
-            "adapt_fraction": config.d_test_frames.then_some(config.adapt_fraction),
-        });
-        let key = Stage::D.key(config.seed, settings, &upstream, &tables);
+        let key = Stage::D.key(config.seed, d_settings(config), &upstream, &tables);
         let len = config.seq_len + 1;
         let mut windows = data::windows(train, len);
         if config.d_test_frames {
@@ -903,6 +895,7 @@ impl<'a> FoldRun<'a> {
             init,
             &self.d_data(scenes, latents, config.seq_len),
             &plan.windows,
+            config.d.agent_weight,
         )?;
         reports.push((Role::D, json(&d_config(config)), report));
         Ok(Keyed {
@@ -1180,6 +1173,7 @@ impl<'a> FoldRun<'a> {
             d.module,
             &data,
             &windows,
+            config.d.agent_weight,
         )?;
         reports.push((Role::DAdapted, json(&d_config(config)), report));
         Ok(adapted.valid())
@@ -1219,6 +1213,24 @@ fn is_off(name: &str, value: &serde_json::Value) -> bool {
         "schedule" => value.as_str() == Some("constant"),
         _ => false,
     }
+}
+
+/// The settings that key D.
+fn d_settings(config: &TrainConfig) -> serde_json::Value {
+    let mut d = serde_json::json!(config.d);
+    // D without the agents' objective keeps the key it had before it existed.
+    if let (None, Some(d)) = (config.d.agent_head(), d.as_object_mut()) {
+        d.remove("agent_horizon");
+        d.remove("agent_weight");
+    }
+    serde_json::json!({
+        "d": d,
+        "seq_len": config.seq_len,
+        "max_agents": config.max_agents,
+        "test_frames": config.d_test_frames,
+        // The test frames D trains on, when it does.
+        "adapt_fraction": config.d_test_frames.then_some(config.adapt_fraction),
+    })
 }
 
 /// The settings that key the B reading `inputs` in `space`: `b` as it
@@ -1453,6 +1465,25 @@ mod tests {
         assert_eq!(on.settings["b"]["flip"], true);
         assert_eq!(on.settings["adapt"]["schedule"], "cosine");
         assert_ne!(on.hash(), off.hash());
+    }
+
+    #[test]
+    fn d_is_keyed_on_the_agents_objective_only_once_it_is_set() {
+        let load = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            TrainConfig::load(rdb_core::Task::Crowd, None, &sets).unwrap()
+        };
+        let key = |config: &TrainConfig| Stage::D.key(1, d_settings(config), &[], &[]);
+        let paper = key(&load(&[]));
+        assert!(paper.settings["d"].get("agent_horizon").is_none());
+        // The weight of an objective that is off changes nothing.
+        assert_eq!(paper.hash(), key(&load(&["d.agent_weight=5"])).hash());
+        let ahead = key(&load(&["d.agent_horizon=12"]));
+        assert_eq!(ahead.settings["d"]["agent_horizon"], 12);
+        assert_eq!(ahead.settings["d"]["agent_weight"], 1.0);
+        let heavier = key(&load(&["d.agent_horizon=12", "d.agent_weight=5"]));
+        assert_ne!(ahead.hash(), paper.hash());
+        assert_ne!(ahead.hash(), heavier.hash());
     }
 
     #[test]

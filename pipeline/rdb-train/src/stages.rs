@@ -304,6 +304,46 @@ fn d_batch(windows: &[Window], d: &DData, len: usize, device: &Device) -> (Tenso
     )
 }
 
+/// Where the agent in each slot of D's conditioning vector, at each of
+/// the `len - 1` input steps of a batch of windows, will be `steps` later,
+/// as displacements `[b, len - 1, a * 2]` (normalised pixels, as D reads
+/// them), and which are known `[b, len - 1, a]`: the slot's agent is
+/// present then, before the scene ends. Slots hold agents in each frame's
+/// order, so the agent is found by id.
+fn agent_targets(
+    windows: &[Window],
+    d: &DData,
+    len: usize,
+    steps: usize,
+    device: &Device,
+) -> (Tensor<3>, Tensor<3>) {
+    let a = d.max_agents;
+    let mut target = vec![0f32; windows.len() * (len - 1) * a * 2];
+    let mut known = vec![0f32; windows.len() * (len - 1) * a];
+    for (w, win) in windows.iter().enumerate() {
+        let frames = &d.scenes[win.scene].agents;
+        for t in 0..len - 1 {
+            let now = win.start + t;
+            let Some(later) = frames.get(now + steps) else {
+                continue;
+            };
+            let row = w * (len - 1) + t;
+            for (slot, (id, r, c)) in frames[now].iter().take(a).enumerate() {
+                if let Some((_, r2, c2)) = later.iter().find(|b| b.0 == *id) {
+                    target[(row * a + slot) * 2] = r2 - r;
+                    target[(row * a + slot) * 2 + 1] = c2 - c;
+                    known[row * a + slot] = 1.0;
+                }
+            }
+        }
+    }
+    let b = windows.len();
+    (
+        Tensor::from_data(TensorData::new(target, [b, len - 1, a * 2]), device),
+        Tensor::from_data(TensorData::new(known, [b, len - 1, a]), device),
+    )
+}
+
 /// Everything D trains on.
 pub(crate) struct DData<'a> {
     pub(crate) scenes: &'a [SceneTables],
@@ -315,7 +355,8 @@ pub(crate) struct DData<'a> {
 }
 
 /// Trains (or adapts) D on `windows` of `seq_len + 1` frames of `d`'s
-/// scenes: each step predicts the next latent.
+/// scenes: each step predicts the next latent and, if D has the agents'
+/// head, where the agents will be, at `agent_weight` against the NLL.
 pub(crate) fn fit_d(
     ctx: &Run,
     optim: &OptimConfig,
@@ -323,6 +364,7 @@ pub(crate) fn fit_d(
     model: MdnRnn,
     d: &DData,
     windows: &[Window],
+    agent_weight: f64,
 ) -> Result<(MdnRnn, StageReport)> {
     let t = d.seq_len;
     run(ctx.stage, ctx.force, model, optimizer.init(), |m, o, e| {
@@ -336,8 +378,13 @@ pub(crate) fn fit_d(
         epoch(ctx, optim, m, o, e, windows.len(), |m, chunk| {
             let batch: Vec<Window> = chunk.iter().map(|&i| windows[i]).collect();
             let (z, agents) = d_batch(&batch, d, t + 1, ctx.device);
-            let (out, _, _) = m.forward(z.clone().narrow(1, 0, t), agents, None);
-            Ok(m.loss(&out, z.narrow(1, 1, t)))
+            let (out, h, _) = m.forward(z.clone().narrow(1, 0, t), agents, None);
+            let nll = m.loss(&out, z.narrow(1, 1, t));
+            let targets = |steps| agent_targets(&batch, d, t + 1, steps, ctx.device);
+            Ok(match m.agent_loss(h, targets) {
+                Some(distance) => nll + distance.mul_scalar(agent_weight),
+                None => nll,
+            })
         })
     })
 }
@@ -1099,5 +1146,44 @@ mod tests {
         // At step 0 agent 2 has not appeared.
         let early = window_crops(&scene, &bg, 0, 3, 0, &[1, 2]);
         assert!(early[1].iter().all(|&v| v == 0.0) && early[0].iter().any(|&v| v != 0.0));
+    }
+
+    #[test]
+    fn d_predicts_each_slots_agent_by_id_and_only_where_it_is_known() {
+        let scene = SceneTables {
+            name: "s".into(),
+            frames: vec![0, 10, 20, 30],
+            images: vec![Vec::new(); 4],
+            // Agent 2 takes slot 0 at frame 2, agent 1 is gone by frame 3.
+            agents: vec![
+                vec![(1, 0.1, 0.1), (2, 0.5, 0.5)],
+                vec![(1, 0.2, 0.1), (2, 0.5, 0.6)],
+                vec![(2, 0.5, 0.8), (1, 0.4, 0.1)],
+                vec![(2, 0.5, 0.9)],
+            ],
+            ground: None,
+            frames_sha256: String::new(),
+            agents_sha256: String::new(),
+        };
+        let latents = [vec![vec![0f32; 2]; 4]];
+        let d = DData {
+            scenes: std::slice::from_ref(&scene),
+            latents: &latents,
+            seq_len: 3,
+            max_agents: 2,
+            noise: false,
+        };
+        let device = rdb_models::cpu_device();
+        let window = [Window { scene: 0, start: 0 }];
+        let (target, known) = agent_targets(&window, &d, 4, 2, &device);
+        let target: Vec<f32> = target.into_data().try_to_vec::<f32>().unwrap();
+        let known: Vec<f32> = known.into_data().try_to_vec::<f32>().unwrap();
+        // Step 0 finds both agents two frames on; step 1 sees agent 2 only (agent
+        // 1 has left by frame 3); step 2 looks past the scene's end.
+        assert_eq!(known, [1., 1., 0., 1., 0., 0.]);
+        let expected = [0.3, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.0];
+        for (t, e) in target.iter().zip(expected) {
+            assert!((t - e).abs() < 1e-6, "{target:?}");
+        }
     }
 }
