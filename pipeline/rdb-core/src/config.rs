@@ -1465,10 +1465,7 @@ mod tests {
 
     #[test]
     fn the_agents_objective_needs_the_agents_and_a_weight() {
-        let load = |sets: &[&str]| {
-            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-            TrainConfig::load(Task::Crowd, None, &sets)
-        };
+        let load = crowd;
         assert_eq!(load(&[]).unwrap().d.agent_head(), None);
         let ahead = load(&["d.agent_horizon=12", "d.agent_weight=2"]).unwrap();
         assert_eq!(

@@ -198,14 +198,19 @@ mod tests {
         assert!(d.agent_loss(h, targets).is_none());
     }
 
-    #[test]
-    fn the_agents_loss_is_the_mean_distance_over_the_present_slots() {
-        let device = crate::cpu_device();
-        let config = MdnRnnConfig::new()
+    /// A small D of two agent slots with the agents' head `horizon` steps ahead.
+    fn small_with_agents_head(horizon: usize) -> MdnRnnConfig {
+        MdnRnnConfig::new()
             .with_latent(4)
             .with_hidden(6)
             .with_max_agents(2)
-            .with_agent_horizon(Some(3));
+            .with_agent_horizon(Some(horizon))
+    }
+
+    #[test]
+    fn the_agents_loss_is_the_mean_distance_over_the_present_slots() {
+        let device = crate::cpu_device();
+        let config = small_with_agents_head(3);
         let d = config.init(&device);
         let z = Tensor::<3>::zeros([1, 2, 4], &device);
         let a = Tensor::<3>::zeros([1, 2, config.agents_width()], &device);
@@ -232,11 +237,7 @@ mod tests {
     #[test]
     fn a_saved_d_keeps_its_agents_head_and_an_old_config_reads_without_one() {
         let device = crate::cpu_device();
-        let config = MdnRnnConfig::new()
-            .with_latent(4)
-            .with_hidden(6)
-            .with_max_agents(2)
-            .with_agent_horizon(Some(12));
+        let config = small_with_agents_head(12);
         let d = config.init(&device);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("d.bpk");

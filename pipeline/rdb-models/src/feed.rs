@@ -29,11 +29,20 @@ pub fn frames_tensor(images: &[&[u8]], device: &Device) -> Tensor<4> {
     )
 }
 
+/// The agents of one frame that D's conditioning vector holds, each with
+/// its slot: the first `max_agents`, in the frame's order.
+pub fn agent_slots(
+    agents: &[(i64, f32, f32)],
+    max_agents: usize,
+) -> impl Iterator<Item = (usize, &(i64, f32, f32))> {
+    agents.iter().take(max_agents).enumerate()
+}
+
 /// D's conditioning vector of one frame: (row, col, present) for up to
-/// `max_agents` agents in id order, zero-padded.
+/// `max_agents` agents in id order ([`agent_slots`]), zero-padded.
 pub fn agents_vector(agents: &[(i64, f32, f32)], max_agents: usize, out: &mut [f32]) {
     out.fill(0.0);
-    for (slot, (_, row, col)) in agents.iter().take(max_agents).enumerate() {
+    for (slot, (_, row, col)) in agent_slots(agents, max_agents) {
         out[slot * 3] = *row;
         out[slot * 3 + 1] = *col;
         out[slot * 3 + 2] = 1.0;

@@ -29,7 +29,9 @@ pub use b::{
 };
 pub use backend::{BACKEND, cpu_device};
 pub use d::{MdnOutput, MdnRnn, MdnRnnConfig};
-pub use feed::{agents_vector, encode_all, frames_tensor, host_floats, weights_sha256};
+pub use feed::{
+    agent_slots, agents_vector, encode_all, frames_tensor, host_floats, weights_sha256,
+};
 pub use foreground::{
     FOREGROUND_THRESHOLD, ReconstructionError, background, foreground, pixel_weights,
     reconstruction_error,

@@ -1415,12 +1415,15 @@ fn benchmark_split(fold: &str, paths: &TrainPaths) -> Result<Vec<String>> {
 mod tests {
     use super::*;
 
+    /// The crowd task's config under `--set` lines `sets`.
+    fn crowd(sets: &[&str]) -> TrainConfig {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        TrainConfig::load(rdb_core::Task::Crowd, None, &sets).unwrap()
+    }
+
     /// The crowd task's B settings under `--set` lines `sets`.
     fn crowd_b(sets: &[&str]) -> rdb_core::config::BConfig {
-        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        TrainConfig::load(rdb_core::Task::Crowd, None, &sets)
-            .unwrap()
-            .b
+        crowd(sets).b
     }
 
     /// The stage key of B `member` reading `inputs` in `space`, at seed 1
@@ -1469,10 +1472,7 @@ mod tests {
 
     #[test]
     fn d_is_keyed_on_the_agents_objective_only_once_it_is_set() {
-        let load = |sets: &[&str]| {
-            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-            TrainConfig::load(rdb_core::Task::Crowd, None, &sets).unwrap()
-        };
+        let load = crowd;
         let key = |config: &TrainConfig| Stage::D.key(1, d_settings(config), &[], &[]);
         let paper = key(&load(&[]));
         assert!(paper.settings["d"].get("agent_horizon").is_none());

@@ -309,7 +309,7 @@ fn d_batch(windows: &[Window], d: &DData, len: usize, device: &Device) -> (Tenso
 /// as displacements `[b, len - 1, a * 2]` (normalised pixels, as D reads
 /// them), and which are known `[b, len - 1, a]`: the slot's agent is
 /// present then, before the scene ends. Slots hold agents in each frame's
-/// order, so the agent is found by id.
+/// order ([`rdb_models::agent_slots`]), so the agent is found by id.
 fn agent_targets(
     windows: &[Window],
     d: &DData,
@@ -328,7 +328,7 @@ fn agent_targets(
                 continue;
             };
             let row = w * (len - 1) + t;
-            for (slot, (id, r, c)) in frames[now].iter().take(a).enumerate() {
+            for (slot, (id, r, c)) in rdb_models::agent_slots(&frames[now], a) {
                 if let Some((_, r2, c2)) = later.iter().find(|b| b.0 == *id) {
                     target[(row * a + slot) * 2] = r2 - r;
                     target[(row * a + slot) * 2 + 1] = c2 - c;
