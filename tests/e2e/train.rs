@@ -247,6 +247,46 @@ fn a_plan_lists_the_tables_each_b_reads() {
     assert!(!ck.exists(), "--plan writes nothing");
 }
 
+/// With `b.unseen_by_d`, D's plan reads the first training scenes alone,
+/// and only D and the Bs that read it change key: R and the B(s) of either
+/// space keep theirs.
+#[test]
+fn d_never_reads_the_training_scenes_held_out_for_the_bs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let units = |extra: &[&str]| -> Vec<(String, String, Vec<String>)> {
+        let args = [&["--plan", "--set", r#"ablations=["s"]"#], extra].concat();
+        let v: serde_json::Value =
+            serde_json::from_str(&ok(&train_args(&fixture().tables, &ck, &args))).unwrap();
+        let units = v["units"].as_array().unwrap().iter();
+        units
+            .filter_map(|u| {
+                let read = u["inputs"]
+                    .as_array()?
+                    .iter()
+                    .map(|p| p.as_str().unwrap().to_string());
+                Some((
+                    u["stage"].as_str()?.to_string(),
+                    u["key"].as_str()?.to_string(),
+                    read.collect(),
+                ))
+            })
+            .collect()
+    };
+    let (all, held) = (units(&[]), units(&["--set", "b.unseen_by_d=0.25"]));
+    assert_eq!(all.len(), held.len());
+    for ((stage, all_key, all_read), (_, held_key, held_read)) in all.iter().zip(&held) {
+        let changes = ["d", "b", "b_ground"].contains(&stage.as_str());
+        assert_eq!(all_key != held_key, changes, "{stage}'s key");
+        if stage == "d" {
+            // One of the four training scenes, the last, is the Bs' alone.
+            let gone: Vec<&String> = all_read.iter().filter(|p| !held_read.contains(p)).collect();
+            assert_eq!((held_read.len(), gone.len()), (6, 2), "{gone:?}");
+            assert!(gone.iter().all(|p| p.contains("zara02.")), "{gone:?}");
+        }
+    }
+}
+
 #[test]
 fn train_caches_retrains_downstream_and_repeats_its_weights() {
     let tmp = tempfile::tempdir().unwrap();

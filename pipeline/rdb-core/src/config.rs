@@ -363,6 +363,13 @@ pub struct BConfig {
     /// keeps the last epoch.
     #[serde(default)]
     pub validation: f64,
+    /// The share of the training scenes, the last ones of `scenes`, that D
+    /// never trains on and on which alone the pixel-space Bs that read R or
+    /// D train, so that they learn to read the states D forms on scenes it
+    /// has not seen, as on the test scene. 0 trains D and every B on all of
+    /// them; the Bs in metres read the benchmark split either way.
+    #[serde(default)]
+    pub unseen_by_d: f64,
     /// How many Bs of each kind train, each from its own draw of the
     /// initial weights and batch order (member 0 is the B of `members = 1`);
     /// the report pools them: their greedy paths averaged as the single
@@ -446,6 +453,7 @@ impl Default for TrainConfig {
                 },
                 seq_len: BConfig::paper_seq_len(),
                 validation: 0.0,
+                unseen_by_d: 0.0,
                 members: 1,
             },
             ablations: vec![BInputs::S],
@@ -723,14 +731,18 @@ impl BConfig {
 
     /// [`in_space`](Self::in_space) as a B's stage key holds it: the other
     /// space's frame at its default, since a B reads its own space's frame
-    /// alone. So changing one space's frame retrains no B of the other, and
+    /// alone, and in metres no `unseen_by_d`, which holds scenes out of D's
+    /// pixel-space split only. So changing one space's frame retrains no B of the other, and
     /// the keys made before (which held both frames) stay for every config
     /// whose other frame is the default.
     pub fn keyed_in(&self, space: crate::Space) -> Self {
         let mut b = self.in_space(space);
         match space {
             crate::Space::Image => b.ground_frame = Self::agent_frame(),
-            crate::Space::Ground => b.frame = crate::BFrame::default(),
+            crate::Space::Ground => {
+                b.frame = crate::BFrame::default();
+                b.unseen_by_d = 0.0;
+            }
         }
         b
     }
@@ -749,6 +761,7 @@ impl BConfig {
                 0.0
             },
             scene_norm: scene && self.scene_norm,
+            unseen_by_d: if scene { self.unseen_by_d } else { 0.0 },
             ..self.clone()
         }
     }
@@ -946,6 +959,12 @@ impl TrainConfig {
             return Err(Error::Config(format!(
                 "b.validation = {}: must be a share of each training log's frames in [0, 0.5)",
                 config.b.validation
+            )));
+        }
+        if !(0.0..1.0).contains(&config.b.unseen_by_d) {
+            return Err(Error::Config(format!(
+                "b.unseen_by_d = {}: must be a share of the training scenes in [0, 1)",
+                config.b.unseen_by_d
             )));
         }
         type Rule = (fn(f64) -> bool, &'static str);
@@ -1387,6 +1406,17 @@ mod tests {
         range: &'static str,
         /// What a config written before the setting existed predicted with.
         before: f64,
+    }
+
+    #[test]
+    fn the_scenes_held_out_of_d_are_a_share_below_one_and_an_older_config_holds_none() {
+        let load = |v: &str| crowd(&[&format!("b.unseen_by_d={v}")]);
+        assert_eq!(load("0.5").unwrap().b.unseen_by_d, 0.5);
+        for (bad, shown) in [("1.0", "1"), ("-0.1", "-0.1")] {
+            let err = load(bad).unwrap_err().to_string();
+            assert!(err.contains(&format!("b.unseen_by_d = {shown}: ")), "{err}");
+        }
+        assert_eq!(before_b("unseen_by_d").b.unseen_by_d, 0.0);
     }
 
     #[test]

@@ -323,7 +323,8 @@ pub fn plan_fold(fold: &str, config: &TrainConfig, paths: &TrainPaths) -> Result
     let adapt = run.r_adapt_stage(&r.key);
     add(&adapt, tables(test, "frames"));
     let d = run.d_plan(&r.key, &adapt.key);
-    let mut d_inputs = train_both.clone();
+    let d_scenes = run.d_scenes();
+    let mut d_inputs = [tables(d_scenes, "frames"), tables(d_scenes, "agents")].concat();
     if config.d_test_frames {
         d_inputs.extend(tables(test, "frames"));
     }
@@ -440,6 +441,8 @@ struct FoldRun<'a> {
     /// the extra UCY sequences). Empty when the manifest scores no
     /// benchmark log in this fold (the robot task).
     bench: Vec<SceneTables>,
+    /// How many of the training scenes D trains on (see `b.unseen_by_d`).
+    d_scene_count: usize,
     /// The CPU device, and the same with autodiff for the stages that train.
     plain: Device,
     device: Device,
@@ -518,6 +521,7 @@ impl<'a> FoldRun<'a> {
             .filter(|s| *s != fold)
             .map(|s| SceneTables::load(&paths.tables, s))
             .collect::<Result<_, _>>()?;
+        let d_scene_count = d_scene_count(fold, scenes.len(), config.b.unseen_by_d)?;
         scenes.push(SceneTables::load(&paths.tables, fold)?);
         let bench = benchmark_split(fold, paths)?
             .iter()
@@ -533,6 +537,7 @@ impl<'a> FoldRun<'a> {
             reporter,
             scenes,
             bench,
+            d_scene_count,
             plain,
             device,
         })
@@ -544,6 +549,12 @@ impl<'a> FoldRun<'a> {
 
     fn test(&self) -> &SceneTables {
         &self.scenes[self.scenes.len() - 1]
+    }
+
+    /// The training scenes D trains on: all but the last `b.unseen_by_d`
+    /// of them, which are B's alone (see [`Self::b_sets`]).
+    fn d_scenes(&self) -> &[SceneTables] {
+        &self.train_scenes()[..self.d_scene_count]
     }
 
     /// Frames of the test scene that adaptation may read (the first ones).
@@ -724,7 +735,7 @@ impl<'a> FoldRun<'a> {
     /// frames as the adapted R encodes them (a D_unsup: no positions).
     fn d_plan(&self, r_key: &str, adapt_key: &str) -> DPlan<'a> {
         let config = self.config;
-        let train = self.train_scenes();
+        let train = self.d_scenes();
         let mut upstream = vec![r_key];
         let mut tables: Vec<&str> = train.iter().map(|s| s.agents_sha256.as_str()).collect();
         if config.d_test_frames {
@@ -735,7 +746,9 @@ impl<'a> FoldRun<'a> {
         let len = config.seq_len + 1;
         let mut windows = data::windows(train, len);
         if config.d_test_frames {
-            windows.extend(data::windows_in(train.len(), self.adapt_n(), len));
+            // D reads the test scene after every training scene (see `d`).
+            let test = self.train_scenes().len();
+            windows.extend(data::windows_in(test, self.adapt_n(), len));
         }
         let batches = stages::batches(windows.len(), config.d.optim.batch);
         let stage = self.stage(Stage::D.name(), &key, config.d.optim.epochs, batches);
@@ -1036,7 +1049,8 @@ impl<'a> FoldRun<'a> {
 
     /// The windows the Bs of `plans` in `space` train and validate on,
     /// empty when none of them trains: the training scenes' (with their
-    /// latents of `modules`) in normalised pixels, the benchmark split's
+    /// latents of `modules`, then only of the scenes D never saw, with
+    /// `b.unseen_by_d`) in normalised pixels, the benchmark split's
     /// (encoded by its R here) in metres.
     fn b_sets(
         &self,
@@ -1098,12 +1112,13 @@ impl<'a> FoldRun<'a> {
         let data = self.d_data(scenes, latents, config.b.seq_len);
         let len = config.b.seq_len + 1;
         let frames: Vec<usize> = scenes.iter().map(SceneTables::len).collect();
-        let (train, validation) = data::split_validation(
-            &data::windows(scenes, len),
-            &frames,
-            len,
-            config.b.validation,
-        );
+        let mut windows = data::windows(scenes, len);
+        // The Bs that read D learn on the scenes it never saw.
+        if modules.is_some() && space == Space::Image && config.b.unseen_by_d > 0.0 {
+            windows.retain(|w| w.scene >= self.d_scene_count);
+        }
+        let (train, validation) =
+            data::split_validation(&windows, &frames, len, config.b.validation);
         let b_windows =
             |w: &[data::Window]| stages::b_windows(&data, w, feed, crop_at, space, &self.plain);
         Ok(stages::BSets {
@@ -1180,6 +1195,18 @@ impl<'a> FoldRun<'a> {
     }
 }
 
+/// How many of a fold's `train` training scenes D trains on when the last
+/// `share` of them are B's alone, or why that leaves D or B none.
+fn d_scene_count(fold: &str, train: usize, share: f64) -> Result<usize> {
+    let held = (train as f64 * share).round() as usize;
+    if share > 0.0 && (held == 0 || held == train) {
+        return Err(Error::Config(format!(
+            "b.unseen_by_d = {share}: fold {fold:?} has {train} training scenes, of which that share is {held}, which leaves D or B none"
+        )));
+    }
+    Ok(train - held)
+}
+
 /// R's frames: every image of `scenes`, each with its scene's background
 /// of `backgrounds` (one per scene, or none when `weight` is 0).
 fn r_frames<'s>(
@@ -1208,7 +1235,7 @@ fn r_frames<'s>(
 /// value it stays out of the key and those checkpoints stay valid.
 fn is_off(name: &str, value: &serde_json::Value) -> bool {
     match name {
-        "foreground_weight" | "validation" => value.as_f64() == Some(0.0),
+        "foreground_weight" | "validation" | "unseen_by_d" => value.as_f64() == Some(0.0),
         "flip" => value.as_bool() == Some(false),
         "schedule" => value.as_str() == Some("constant"),
         _ => false,
@@ -1484,6 +1511,35 @@ mod tests {
         let heavier = key(&load(&["d.agent_horizon=12", "d.agent_weight=5"]));
         assert_ne!(ahead.hash(), paper.hash());
         assert_ne!(ahead.hash(), heavier.hash());
+    }
+
+    #[test]
+    fn only_the_pixel_bs_that_read_d_are_keyed_on_the_scenes_held_out_of_it() {
+        let key = |b: &rdb_core::config::BConfig, inputs, space| b_key(b, inputs, space, 0);
+        let (all, held) = (crowd_b(&[]), crowd_b(&["b.unseen_by_d=0.5"]));
+        let slh = key(&held, BInputs::SLH, Space::Image);
+        assert_eq!(slh.settings["b"]["unseen_by_d"], 0.5);
+        assert!(
+            key(&all, BInputs::SLH, Space::Image).settings["b"]
+                .get("unseen_by_d")
+                .is_none()
+        );
+        assert_ne!(slh.hash(), key(&all, BInputs::SLH, Space::Image).hash());
+        for (inputs, space) in [(BInputs::S, Space::Image), (BInputs::SLH, Space::Ground)] {
+            let (a, h) = (key(&all, inputs, space), key(&held, inputs, space));
+            assert_eq!(a.hash(), h.hash(), "{inputs:?} in {space:?}");
+        }
+    }
+
+    #[test]
+    fn d_keeps_the_first_training_scenes_and_the_bs_reading_it_the_rest() {
+        assert_eq!(d_scene_count("f", 64, 0.5).unwrap(), 32);
+        assert_eq!(d_scene_count("f", 4, 0.25).unwrap(), 3);
+        assert_eq!(d_scene_count("f", 4, 0.0).unwrap(), 4);
+        for (train, share) in [(4, 0.1), (2, 0.9)] {
+            let e = d_scene_count("eth", train, share).unwrap_err().to_string();
+            assert!(e.contains("b.unseen_by_d") && e.contains("\"eth\""), "{e}");
+        }
     }
 
     #[test]
