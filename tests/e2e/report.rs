@@ -502,6 +502,9 @@ fn report_scores_both_protocols_and_its_logs_recompute_its_metrics() {
         let img = image::open(&png).unwrap_or_else(|e| panic!("{}: {e}", png.display()));
         assert!(img.width() > 200 && img.height() > 100, "{f}");
     }
+    // The error at each step has a panel per protocol: paper and benchmark.
+    let horizon = image::open(run.join("figures/error_vs_horizon.png")).unwrap();
+    assert_eq!(horizon.width(), 1200);
     let md = std::fs::read_to_string(run.join("report.md")).unwrap();
     for section in [
         "Table I",
@@ -816,6 +819,11 @@ fn robot_fold_reports(layouts: &str, task: &str, fold: &str) {
         md.contains("Robot task"),
         "report.md lacks the robot section"
     );
+    // Its figures show the robot protocol alone: the error at each step in
+    // one panel, and no paper-protocol bars with nothing to draw.
+    let horizon = image::open(run.join("figures/error_vs_horizon.png")).unwrap();
+    assert_eq!(horizon.width(), 600);
+    assert!(!md.contains("scene_bars") && !run.join("figures/scene_bars.png").exists());
     // The probe reads the same contract and writes beside the report.
     let out = ok(&[&["probe"][..], &common, &read].concat());
     let probe = read_json(&run.join(format!("probe/{fold}.json")));

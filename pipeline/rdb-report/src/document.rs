@@ -131,6 +131,8 @@ struct FoldDoc<'a> {
     m: &'a Metrics,
     /// The paper's scenes present, then `average`.
     scenes: Vec<&'a str>,
+    /// Whether the paper protocol scored a scene, so the per-scene bars are drawn.
+    bars: bool,
     samples: usize,
     /// The best-of-K suffix, `@best<samples>`.
     best: String,
@@ -156,7 +158,11 @@ fn fold_sections(
     let complete = scenes.len() == SCENES.len() + 1;
 
     error_vs_horizon(&out.join("figures/error_vs_horizon.png"), folds)?;
-    scene_bars(&out.join("figures/scene_bars.png"), m, &scenes)?;
+    // Folds of the robot task alone have no paper-protocol scene to bar.
+    let bars = !bar_models(m, &scenes).is_empty();
+    if bars {
+        scene_bars(&out.join("figures/scene_bars.png"), m, &scenes)?;
+    }
     temperature(&out.join("figures/temperature.png"), folds)?;
 
     doc.extend([
@@ -183,6 +189,7 @@ fn fold_sections(
         folds,
         m,
         scenes,
+        bars,
         samples,
         best,
     };
@@ -796,10 +803,12 @@ fn figures(doc: &mut Vec<Block>, c: &FoldDoc) {
     let out = c.out;
     let folds = c.folds;
     doc.push(Block::Heading(2, "Figures".to_string()));
-    doc.push(Block::Figure(
-        "figures/scene_bars.png".to_string(),
-        "per-scene ADE against the paper".to_string(),
-    ));
+    if c.bars {
+        doc.push(Block::Figure(
+            "figures/scene_bars.png".to_string(),
+            "per-scene ADE against the paper".to_string(),
+        ));
+    }
     doc.push(Block::Figure(
         "figures/error_vs_horizon.png".to_string(),
         "error against horizon".to_string(),
@@ -1126,7 +1135,7 @@ fn html(doc: &[Block], out: &Path) -> String {
 fn error_vs_horizon(path: &Path, folds: &[FoldResults]) -> Result<()> {
     let models = ["rdb", "rdb@mean", "b_lstm", "const_vel", "linear"];
     let mut curves: BTreeMap<(Protocol, &str), Vec<f64>> = BTreeMap::new();
-    for protocol in [Protocol::Paper, Protocol::Benchmark] {
+    for protocol in Protocol::ALL {
         for model in models {
             let per_fold: Vec<&Vec<f64>> = folds
                 .iter()
@@ -1142,12 +1151,22 @@ fn error_vs_horizon(path: &Path, folds: &[FoldResults]) -> Result<()> {
             curves.insert((protocol, model), mean);
         }
     }
-    png(path, (1200, 460), |root| {
-        let panels = root.split_evenly((1, 2));
-        for (area, (protocol, unit)) in panels.iter().zip([
-            (Protocol::Paper, "normalised image units"),
-            (Protocol::Benchmark, "meters"),
-        ]) {
+    // One panel per protocol scored: the crowd's two, or the robot's.
+    let protocols: Vec<Protocol> = Protocol::ALL
+        .into_iter()
+        .filter(|p| curves.keys().any(|(q, _)| q == p))
+        .collect();
+    png(path, (600 * protocols.len().max(1) as u32, 460), |root| {
+        let panels = root.split_evenly((1, protocols.len().max(1)));
+        for (area, &protocol) in panels.iter().zip(&protocols) {
+            let (unit, step) = match protocol {
+                Protocol::Paper => ("normalised image units", "predicted step (0.4 s each)"),
+                Protocol::Benchmark => ("meters", "predicted step (0.4 s each)"),
+                Protocol::Robot => (
+                    "normalised image units",
+                    "predicted step (one recorded frame each)",
+                ),
+            };
             let here: Vec<(&str, &Vec<f64>)> = models
                 .iter()
                 .filter_map(|m| curves.get(&(protocol, *m)).map(|c| (*m, c)))
@@ -1170,7 +1189,7 @@ fn error_vs_horizon(path: &Path, folds: &[FoldResults]) -> Result<()> {
                 .map_err(s)?;
             chart
                 .configure_mesh()
-                .x_desc("predicted step (0.4 s each)")
+                .x_desc(step)
                 .y_desc(unit)
                 .draw()
                 .map_err(s)?;
