@@ -1133,7 +1133,8 @@ fn html(doc: &[Block], out: &Path) -> String {
 
 /// Mean displacement error at each predicted step, averaged over the folds, per protocol.
 fn error_vs_horizon(path: &Path, folds: &[FoldResults]) -> Result<()> {
-    let models = ["rdb", "rdb@mean", "b_lstm", "const_vel", "linear"];
+    // `still` is scored on the robot task alone.
+    let models = ["rdb", "rdb@mean", "b_lstm", "const_vel", "linear", "still"];
     let mut curves: BTreeMap<(Protocol, &str), Vec<f64>> = BTreeMap::new();
     for protocol in Protocol::ALL {
         for model in models {

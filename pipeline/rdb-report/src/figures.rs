@@ -27,6 +27,7 @@ pub(crate) fn model_colour(model: &str) -> RGBColor {
         "b_s_c" => RGBColor(255, 127, 14),
         "const_vel" => RGBColor(44, 160, 44),
         "linear" => RGBColor(127, 127, 127),
+        "still" => RGBColor(23, 190, 207),
         _ => RGBColor(0, 0, 0),
     }
 }
