@@ -731,10 +731,10 @@ impl BConfig {
 
     /// [`in_space`](Self::in_space) as a B's stage key holds it: the other
     /// space's frame at its default, since a B reads its own space's frame
-    /// alone, and in metres no `unseen_by_d`, which holds scenes out of D's
-    /// pixel-space split only. So changing one space's frame retrains no B of the other, and
-    /// the keys made before (which held both frames) stay for every config
-    /// whose other frame is the default.
+    /// alone, and in metres no `unseen_by_d`, which parts the pixel-space
+    /// training scenes only. So changing one space's frame retrains no B of
+    /// the other, and the keys made before (which held both frames) stay
+    /// for every config whose other frame is the default.
     pub fn keyed_in(&self, space: crate::Space) -> Self {
         let mut b = self.in_space(space);
         match space {
