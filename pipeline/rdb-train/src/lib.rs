@@ -299,9 +299,9 @@ pub fn plan_fold(fold: &str, config: &TrainConfig, paths: &TrainPaths) -> Result
             .map(|s| paths.tables.join(format!("{}.{which}.arrow", s.name)))
             .collect()
     };
+    let both =
+        |scenes: &[SceneTables]| [tables(scenes, "frames"), tables(scenes, "agents")].concat();
     let (train, test) = (run.train_scenes(), std::slice::from_ref(run.test()));
-    let train_agents = tables(train, "agents");
-    let train_both = [tables(train, "frames"), train_agents.clone()].concat();
     let mut units = Vec::new();
     let mut add = |st: &cache::Stage, inputs: Vec<PathBuf>| {
         units.push(Unit {
@@ -323,21 +323,20 @@ pub fn plan_fold(fold: &str, config: &TrainConfig, paths: &TrainPaths) -> Result
     let adapt = run.r_adapt_stage(&r.key);
     add(&adapt, tables(test, "frames"));
     let d = run.d_plan(&r.key, &adapt.key);
-    let d_scenes = run.d_scenes();
-    let mut d_inputs = [tables(d_scenes, "frames"), tables(d_scenes, "agents")].concat();
+    let mut d_inputs = both(run.d_scenes());
     if config.d_test_frames {
         d_inputs.extend(tables(test, "frames"));
     }
     add(&d.stage, d_inputs);
-    let bench = &run.bench[..];
-    let bench_agents = tables(bench, "agents");
-    let bench_both = [tables(bench, "frames"), bench_agents.clone()].concat();
     for b in run.b_plans(&r.key, &d.stage.key)? {
-        let inputs = match (b.space, b.inputs.reads_frames()) {
-            (Space::Image, true) => train_both.clone(),
-            (Space::Image, false) => train_agents.clone(),
-            (Space::Ground, true) => bench_both.clone(),
-            (Space::Ground, false) => bench_agents.clone(),
+        let scenes = match b.space {
+            Space::Image => train,
+            Space::Ground => &run.bench[..],
+        };
+        let inputs = if b.inputs.reads_frames() {
+            both(scenes)
+        } else {
+            tables(scenes, "agents")
         };
         add(&b.stage, inputs);
     }
