@@ -287,6 +287,88 @@ fn d_never_reads_the_training_scenes_held_out_for_the_bs() {
     }
 }
 
+/// With `b.cross_fit_d`, a second D trains on the training scenes D never
+/// saw, and only the pixel-space Bs that read D wait for it and key on it;
+/// the fold trains, and its contract names the second D beside D.
+#[test]
+fn a_second_d_trains_on_the_scenes_d_never_saw_for_the_pixel_bs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let held = ["--set", r#"ablations=["s"]"#, "--set", "b.unseen_by_d=0.25"];
+    let cross = [&held[..], &["--set", "b.cross_fit_d=true"]].concat();
+    let units = |extra: &[&str]| -> Vec<serde_json::Value> {
+        let args = [&["--plan"], extra].concat();
+        let v: serde_json::Value =
+            serde_json::from_str(&ok(&train_args(&fixture().tables, &ck, &args))).unwrap();
+        v["units"].as_array().unwrap().clone()
+    };
+    let (before, after) = (units(&held), units(&cross));
+    let unit = |units: &[serde_json::Value], stage: &str| {
+        let found = units.iter().find(|u| u["stage"] == stage);
+        found
+            .unwrap_or_else(|| panic!("{stage} in {units:?}"))
+            .clone()
+    };
+    let names: Vec<&str> = after.iter().filter_map(|u| u["stage"].as_str()).collect();
+    assert_eq!(names[2..4], ["d", "d_cross"], "{names:?}");
+    let second = unit(&after, "d_cross");
+    let read: Vec<&str> = (second["inputs"].as_array().unwrap().iter())
+        .map(|p| p.as_str().unwrap())
+        .collect();
+    assert_eq!(read.len(), 2, "{read:?}");
+    assert!(read.iter().all(|p| p.contains("zara02.")), "{read:?}");
+    assert_eq!(
+        second["upstream"],
+        serde_json::json!([unit(&after, "r")["key"]])
+    );
+    let waits = |stage: &str| {
+        let up = unit(&after, stage)["upstream"].as_array().unwrap().clone();
+        up.contains(&second["key"])
+    };
+    assert!(waits("b") && !waits("b_ground") && !waits("b_s"));
+    for stage in ["r", "d", "b_s", "b_ground", "b_s_ground"] {
+        assert_eq!(
+            unit(&before, stage)["key"],
+            unit(&after, stage)["key"],
+            "{stage}"
+        );
+    }
+    assert_ne!(unit(&before, "b")["key"], unit(&after, "b")["key"]);
+    // Each unit, the second D's too, trains its own stage alone.
+    for u in &after {
+        let args = u["args"].as_array().unwrap().iter();
+        let out = super::ok_owned(
+            &args
+                .map(|a| a.as_str().unwrap().to_string())
+                .collect::<Vec<_>>(),
+        );
+        if let Some(stage) = u["stage"].as_str() {
+            let trained = out
+                .lines()
+                .filter(|l| l.split_whitespace().nth(1) == Some("trained"));
+            assert_eq!(trained.collect::<Vec<_>>().len(), 1, "{stage}: {out}");
+            assert_eq!(outcome(&out, stage), "trained", "{stage}: {out}");
+        }
+    }
+    let contract: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ck.join("zara01/fold.json")).unwrap())
+            .unwrap();
+    let entry = |stage: &str| {
+        let stages = contract["stages"].as_array().unwrap().iter();
+        stages
+            .clone()
+            .find(|s| s["stage"] == stage)
+            .unwrap()
+            .clone()
+    };
+    assert_eq!(entry("d_cross")["role"]["kind"], "d_cross");
+    assert_eq!(entry("d_cross")["key"], second["key"]);
+    assert_ne!(
+        entry("d_cross")["weights_sha256"],
+        entry("d")["weights_sha256"]
+    );
+}
+
 #[test]
 fn train_caches_retrains_downstream_and_repeats_its_weights() {
     let tmp = tempfile::tempdir().unwrap();

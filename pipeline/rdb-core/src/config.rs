@@ -370,6 +370,13 @@ pub struct BConfig {
     /// them; the Bs in metres read the benchmark split either way.
     #[serde(default)]
     pub unseen_by_d: f64,
+    /// With `unseen_by_d`, a second D trains on the scenes D never saw, and
+    /// the pixel-space Bs that read R or D train on every training scene
+    /// again: each window's `h_t` is formed by the D that never saw its
+    /// scene (cross-fitting). D, on the first scenes, forms `h_t` on the
+    /// test scene as before. So B keeps every layout's windows.
+    #[serde(default)]
+    pub cross_fit_d: bool,
     /// How many Bs of each kind train, each from its own draw of the
     /// initial weights and batch order (member 0 is the B of `members = 1`);
     /// the report pools them: their greedy paths averaged as the single
@@ -454,6 +461,7 @@ impl Default for TrainConfig {
                 seq_len: BConfig::paper_seq_len(),
                 validation: 0.0,
                 unseen_by_d: 0.0,
+                cross_fit_d: false,
                 members: 1,
             },
             ablations: vec![BInputs::S],
@@ -731,7 +739,7 @@ impl BConfig {
 
     /// [`in_space`](Self::in_space) as a B's stage key holds it: the other
     /// space's frame at its default, since a B reads its own space's frame
-    /// alone, and in metres no `unseen_by_d`, which parts the pixel-space
+    /// alone, and in metres no `unseen_by_d` or `cross_fit_d`, which part the pixel-space
     /// training scenes only. So changing one space's frame retrains no B of
     /// the other, and the keys made before (which held both frames) stay
     /// for every config whose other frame is the default.
@@ -742,6 +750,7 @@ impl BConfig {
             crate::Space::Ground => {
                 b.frame = crate::BFrame::default();
                 b.unseen_by_d = 0.0;
+                b.cross_fit_d = false;
             }
         }
         b
@@ -762,6 +771,7 @@ impl BConfig {
             },
             scene_norm: scene && self.scene_norm,
             unseen_by_d: if scene { self.unseen_by_d } else { 0.0 },
+            cross_fit_d: scene && self.cross_fit_d,
             ..self.clone()
         }
     }
@@ -966,6 +976,11 @@ impl TrainConfig {
                 "b.unseen_by_d = {}: must be a share of the training scenes in [0, 1)",
                 config.b.unseen_by_d
             )));
+        }
+        if config.b.cross_fit_d && config.b.unseen_by_d == 0.0 {
+            return Err(Error::Config(
+                "b.cross_fit_d = true needs b.unseen_by_d above 0: that share names the scenes the second D trains on".into(),
+            ));
         }
         type Rule = (fn(f64) -> bool, &'static str);
         let share: Rule = (
@@ -1417,6 +1432,22 @@ mod tests {
             assert!(err.contains(&format!("b.unseen_by_d = {shown}: ")), "{err}");
         }
         assert_eq!(before_b("unseen_by_d").b.unseen_by_d, 0.0);
+    }
+
+    #[test]
+    fn cross_fitting_needs_scenes_held_out_of_d_and_an_older_config_does_none() {
+        let cross = crowd(&["b.unseen_by_d=0.5", "b.cross_fit_d=true"]).unwrap();
+        assert!(cross.b.cross_fit_d);
+        let err = crowd(&["b.cross_fit_d=true"]).unwrap_err().to_string();
+        assert!(
+            err.contains("b.cross_fit_d = true needs b.unseen_by_d"),
+            "{err}"
+        );
+        assert!(!before_b("cross_fit_d").b.cross_fit_d);
+        // B(s) reads no D, and in metres no scene is held out of D.
+        let s = cross.b.for_inputs(BInputs::S);
+        assert!(!s.cross_fit_d && cross.b.keyed_in(crate::Space::Image).cross_fit_d);
+        assert!(!cross.b.keyed_in(crate::Space::Ground).cross_fit_d);
     }
 
     #[test]

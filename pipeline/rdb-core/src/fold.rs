@@ -64,6 +64,9 @@ pub enum Role {
     D,
     /// D adapted to the test scene's images: the D that predicts, when present.
     DAdapted,
+    /// D on the training scenes D never read (`b.cross_fit_d`): it formed
+    /// `h_t` for B's training windows of D's own scenes, and never predicts.
+    DCross,
     /// A B reading these inputs.
     B {
         /// What this B reads besides the positions.

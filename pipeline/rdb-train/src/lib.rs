@@ -240,13 +240,23 @@ fn train(
     let r = run.r(&mut reports)?;
     let r_adapted = run.r_adapt(&r, &mut reports)?;
     let d_plan = run.d_plan(&r.key, &r_adapted.key);
+    // The second D serves B's training alone.
+    let cross = (run.d_cross_plan(&r.key, &r_adapted.key)).filter(|_| with_b);
     let b_plans = if with_b {
-        run.b_plans(&r.key, &d_plan.stage.key)?
+        run.b_plans(&r.key, &d_keys(&d_plan, cross.as_ref()))?
     } else {
         Vec::new()
     };
-    let mut latents = run.latents(&r.module, Some(&r_adapted.module), &d_plan, &b_plans)?;
-    let (d, bs) = run.d_and_bs(&d_plan, b_plans, &r.module, &latents, &mut reports)?;
+    let adapted = Some(&r_adapted.module);
+    let mut latents = run.latents(&r.module, adapted, &d_plan, cross.as_ref(), &b_plans)?;
+    let (d, bs) = run.d_and_bs(
+        &d_plan,
+        cross.as_ref(),
+        b_plans,
+        &r.module,
+        &latents,
+        &mut reports,
+    )?;
     let d_final = if with_b && config.d_adapt.epochs > 0 {
         run.d_adapt(d, &r_adapted, &mut latents, &mut reports)?
     } else {
@@ -323,12 +333,15 @@ pub fn plan_fold(fold: &str, config: &TrainConfig, paths: &TrainPaths) -> Result
     let adapt = run.r_adapt_stage(&r.key);
     add(&adapt, tables(test, "frames"));
     let d = run.d_plan(&r.key, &adapt.key);
-    let mut d_inputs = both(run.d_scenes());
-    if config.d_test_frames {
-        d_inputs.extend(tables(test, "frames"));
+    let cross = run.d_cross_plan(&r.key, &adapt.key);
+    for plan in std::iter::once(&d).chain(&cross) {
+        let mut inputs = both(&train[plan.scenes.clone()]);
+        if config.d_test_frames {
+            inputs.extend(tables(test, "frames"));
+        }
+        add(&plan.stage, inputs);
     }
-    add(&d.stage, d_inputs);
-    for b in run.b_plans(&r.key, &d.stage.key)? {
+    for b in run.b_plans(&r.key, &d_keys(&d, cross.as_ref()))? {
         let scenes = match b.space {
             Space::Image => train,
             Space::Ground => &run.bench[..],
@@ -456,11 +469,31 @@ struct Keyed<M> {
 /// A finished stage as the contract records it: role, module config, report.
 type Reported = (Role, serde_json::Value, StageReport);
 
-/// D's stage and the windows it trains on.
+/// A D's stage, the part it plays, the training scenes it reads, and the
+/// windows it trains on, which count scenes from the first of those.
 struct DPlan<'a> {
     stage: cache::Stage<'a>,
+    role: Role,
+    scenes: std::ops::Range<usize>,
     windows: Vec<data::Window>,
 }
+
+impl DPlan<'_> {
+    fn first(&self) -> usize {
+        self.scenes.start
+    }
+}
+
+/// The keys of D and of the second D, if any, that the Bs reading them key on.
+fn d_keys<'k>(d: &'k DPlan, cross: Option<&'k DPlan>) -> Vec<&'k str> {
+    std::iter::once(d)
+        .chain(cross)
+        .map(|p| p.stage.key.as_str())
+        .collect()
+}
+
+/// The folder name of the second D's stage (`b.cross_fit_d`).
+const D_CROSS: &str = "d_cross";
 
 /// One B to train: its inputs, its space, which of `b.members` it is, and its stage.
 struct BPlan<'a> {
@@ -492,11 +525,13 @@ impl BJob<'_> {
 type TrainedB = (BInputs, Space, usize, AgentLstm);
 
 /// What the Bs that read R or D take from them: R (which encodes the
-/// benchmark split), the frozen D and R's latents of the training scenes.
+/// benchmark split), the frozen D, the frozen second D that reads D's own
+/// scenes (`b.cross_fit_d`), and R's latents of the training scenes.
 #[derive(Clone, Copy)]
 struct SceneModules<'m> {
     r: &'m InfoVae,
     d: &'m MdnRnn,
+    cross: Option<&'m MdnRnn>,
     latents: &'m [Vec<Vec<f32>>],
 }
 
@@ -548,12 +583,6 @@ impl<'a> FoldRun<'a> {
 
     fn test(&self) -> &SceneTables {
         &self.scenes[self.scenes.len() - 1]
-    }
-
-    /// The training scenes D trains on: all but the last `b.unseen_by_d`
-    /// of them, which are B's alone (see [`Self::b_sets`]).
-    fn d_scenes(&self) -> &[SceneTables] {
-        &self.train_scenes()[..self.d_scene_count]
     }
 
     /// Frames of the test scene that adaptation may read (the first ones).
@@ -614,7 +643,9 @@ impl<'a> FoldRun<'a> {
         let r_key = self.r_stage().key;
         let adapt_key = self.r_adapt_stage(&r_key).key;
         let d_plan = self.d_plan(&r_key, &adapt_key);
-        let b_plans: Vec<BPlan> = (self.b_plans(&r_key, &d_plan.stage.key)?.into_iter())
+        let cross = self.d_cross_plan(&r_key, &adapt_key);
+        let b_plans: Vec<BPlan> = (self.b_plans(&r_key, &d_keys(&d_plan, cross.as_ref()))?)
+            .into_iter()
             .filter(|b| b.stage.name == stage)
             .collect();
         // A B that reads neither R nor D trains without them, as its key says.
@@ -639,9 +670,20 @@ impl<'a> FoldRun<'a> {
             return Ok(());
         }
         let adapted_r = adapted.as_ref().map(|a| &a.module);
-        let mut latents = self.latents(&r.module, adapted_r, &d_plan, &b_plans)?;
+        let mut latents = self.latents(&r.module, adapted_r, &d_plan, cross.as_ref(), &b_plans)?;
         if !b_plans.is_empty() {
-            self.d_and_bs(&d_plan, b_plans, &r.module, &latents, reports)?;
+            self.d_and_bs(
+                &d_plan,
+                cross.as_ref(),
+                b_plans,
+                &r.module,
+                &latents,
+                reports,
+            )?;
+            return Ok(());
+        }
+        if let (D_CROSS, Some(cross)) = (stage, &cross) {
+            self.d(cross, &latents, reports)?;
             return Ok(());
         }
         let d = self.d(&d_plan, &latents, reports)?;
@@ -729,12 +771,31 @@ impl<'a> FoldRun<'a> {
         })
     }
 
-    /// D's stage: on the training scenes, R's latents and every agent's
-    /// position; with `d_test_frames`, also the test scene's adaptation
+    /// D's stage: on the training scenes (the first of them, with
+    /// `b.unseen_by_d`), R's latents and every agent's position; with `d_test_frames`, also the test scene's adaptation
     /// frames as the adapted R encodes them (a D_unsup: no positions).
     fn d_plan(&self, r_key: &str, adapt_key: &str) -> DPlan<'a> {
+        self.d_plan_on(Role::D, 0..self.d_scene_count, r_key, adapt_key)
+    }
+
+    /// The second D's stage, with `b.cross_fit_d`: as D's, on the training
+    /// scenes D never saw.
+    fn d_cross_plan(&self, r_key: &str, adapt_key: &str) -> Option<DPlan<'a>> {
+        let scenes = self.d_scene_count..self.train_scenes().len();
+        (self.config.b.cross_fit_d).then(|| self.d_plan_on(Role::DCross, scenes, r_key, adapt_key))
+    }
+
+    /// The stage of a D in `role` on the training scenes `scenes`.
+    fn d_plan_on(
+        &self,
+        role: Role,
+        scenes: std::ops::Range<usize>,
+        r_key: &str,
+        adapt_key: &str,
+    ) -> DPlan<'a> {
         let config = self.config;
-        let train = self.d_scenes();
+        let first = scenes.start;
+        let train = &self.train_scenes()[scenes.clone()];
         let mut upstream = vec![r_key];
         let mut tables: Vec<&str> = train.iter().map(|s| s.agents_sha256.as_str()).collect();
         if config.d_test_frames {
@@ -746,18 +807,28 @@ impl<'a> FoldRun<'a> {
         let mut windows = data::windows(train, len);
         if config.d_test_frames {
             // D reads the test scene after every training scene (see `d`).
-            let test = self.train_scenes().len();
+            let test = self.train_scenes().len() - first;
             windows.extend(data::windows_in(test, self.adapt_n(), len));
         }
         let batches = stages::batches(windows.len(), config.d.optim.batch);
-        let stage = self.stage(Stage::D.name(), &key, config.d.optim.epochs, batches);
-        DPlan { stage, windows }
+        let name = if role == Role::DCross {
+            D_CROSS
+        } else {
+            Stage::D.name()
+        };
+        let stage = self.stage(name, &key, config.d.optim.epochs, batches);
+        DPlan {
+            stage,
+            role,
+            scenes,
+            windows,
+        }
     }
 
     /// B's stages, with D frozen: the configured inputs, then each
     /// ablation variant as its own cached stage, in normalised pixels on the
     /// training scenes, then the same in metres on the benchmark split.
-    fn b_plans(&self, r_key: &str, d_key: &str) -> Result<Vec<BPlan<'a>>> {
+    fn b_plans(&self, r_key: &str, d_keys: &[&str]) -> Result<Vec<BPlan<'a>>> {
         let config = self.config;
         let mut variants = vec![config.b.inputs];
         for &v in &config.ablations {
@@ -816,12 +887,13 @@ impl<'a> FoldRun<'a> {
                 };
                 // B(s) and B(s, c) read neither R nor D, so they need
                 // neither trained first.
-                let upstream: &[&str] = if inputs.reads_scene() {
-                    &[r_key, d_key]
-                } else {
-                    &[]
+                // The second D reads pixel-space windows alone.
+                let upstream: Vec<&str> = match (inputs.reads_scene(), space) {
+                    (false, _) => Vec::new(),
+                    (true, Space::Image) => [&[r_key], d_keys].concat(),
+                    (true, Space::Ground) => vec![r_key, d_keys[0]],
                 };
-                let key = Stage::B.key(config.seed, settings, upstream, tables);
+                let key = Stage::B.key(config.seed, settings, &upstream, tables);
                 let name = member_name(b_stage_name(i, inputs, space), member);
                 // Batches are known once B's windows are: see `b_jobs`.
                 let stage = self.stage(&name, &key, config.b.optim.epochs, 0);
@@ -843,9 +915,12 @@ impl<'a> FoldRun<'a> {
         r: &InfoVae,
         r_adapted: Option<&InfoVae>,
         d: &DPlan,
+        cross: Option<&DPlan>,
         bs: &[BPlan],
     ) -> Result<Vec<Vec<Vec<f32>>>> {
-        let d_trains = !self.will_reuse(&d.stage, Stage::D);
+        let d_trains = std::iter::once(d)
+            .chain(cross)
+            .any(|d| !self.will_reuse(&d.stage, Stage::D));
         let b_trains =
             (bs.iter()).any(|b| b.inputs.reads_scene() && !self.will_reuse(&b.stage, Stage::B));
         let mut latents = Vec::new();
@@ -883,7 +958,7 @@ impl<'a> FoldRun<'a> {
         AdamConfig::new().with_grad_clipping(Some(clip))
     }
 
-    /// D, on the plan's windows.
+    /// A D, on the plan's windows.
     fn d(
         &self,
         plan: &DPlan,
@@ -892,12 +967,14 @@ impl<'a> FoldRun<'a> {
     ) -> Result<Keyed<MdnRnn>> {
         let config = self.config;
         let scenes = if config.d_test_frames {
-            &self.scenes[..]
+            &self.scenes[plan.first()..]
         } else {
-            self.train_scenes()
+            &self.train_scenes()[plan.first()..]
         };
+        // Empty where no stage that reads them trains.
+        let latents = latents.get(plan.first()..).unwrap_or_default();
         // B(s) may be training: see `stages::seeded`.
-        let init = stages::seeded(&self.device, config.seed, Stage::D.name(), || {
+        let init = stages::seeded(&self.device, config.seed, &plan.stage.name, || {
             d_config(config).init(&self.device)
         });
         let (d, report) = stages::fit_d(
@@ -909,20 +986,21 @@ impl<'a> FoldRun<'a> {
             &plan.windows,
             config.d.agent_weight,
         )?;
-        reports.push((Role::D, json(&d_config(config)), report));
+        reports.push((plan.role, json(&d_config(config)), report));
         Ok(Keyed {
             module: d,
             key: plan.stage.key.clone(),
         })
     }
 
-    /// D, and every B of `plans` with D frozen. The Bs that read neither R
-    /// nor D train beside D, the others once D is done (see
-    /// [`Self::train_bs`]); D_unsup draws noise at every batch, so then
-    /// every B waits for it.
+    /// D (and the second D of `cross`), and every B of `plans` with D
+    /// frozen. The Bs that read neither R nor D train beside D, the others
+    /// once D is done (see [`Self::train_bs`]); D_unsup draws noise at every
+    /// batch, so then every B waits for it.
     fn d_and_bs(
         &self,
         d_plan: &DPlan,
+        cross: Option<&DPlan>,
         plans: Vec<BPlan<'a>>,
         r: &InfoVae,
         latents: &[Vec<Vec<f32>>],
@@ -941,9 +1019,13 @@ impl<'a> FoldRun<'a> {
         let (d, bs) = self.train_bs(now, reports, |reports| {
             let d = self.d(d_plan, latents, reports).and_then(|d| {
                 let frozen = d.module.valid();
+                let cross = (cross.map(|c| self.d(c, latents, reports)))
+                    .transpose()?
+                    .map(|c| c.module.valid());
                 let modules = SceneModules {
                     r,
                     d: &frozen,
+                    cross: cross.as_ref(),
                     latents,
                 };
                 later.extend(self.b_jobs(scene, Some(modules))?);
@@ -1112,14 +1194,33 @@ impl<'a> FoldRun<'a> {
         let len = config.b.seq_len + 1;
         let frames: Vec<usize> = scenes.iter().map(SceneTables::len).collect();
         let mut windows = data::windows(scenes, len);
-        // The Bs that read D learn on the scenes it never saw.
-        if modules.is_some() && space == Space::Image && config.b.unseen_by_d > 0.0 {
+        let cross = modules
+            .and_then(|m| m.cross)
+            .filter(|_| space == Space::Image);
+        // The Bs that read D learn on the scenes it never saw, or with a
+        // second D on the others, each window read by the D that never saw it.
+        if modules.is_some()
+            && space == Space::Image
+            && config.b.unseen_by_d > 0.0
+            && cross.is_none()
+        {
             windows.retain(|w| w.scene >= self.d_scene_count);
         }
         let (train, validation) =
             data::split_validation(&windows, &frames, len, config.b.validation);
-        let b_windows =
-            |w: &[data::Window]| stages::b_windows(&data, w, feed, crop_at, space, &self.plain);
+        let read = |w: &[data::Window], feed| {
+            stages::b_windows(&data, w, feed, crop_at, space, &self.plain)
+        };
+        let b_windows = |w: &[data::Window]| match (feed, cross) {
+            (stages::Feed::Hidden(_), Some(cross)) => {
+                let (seen, unseen): (Vec<_>, Vec<_>) =
+                    w.iter().partition(|w| w.scene < self.d_scene_count);
+                let mut out = read(&seen, stages::Feed::Hidden(cross))?;
+                out.extend(read(&unseen, feed)?);
+                Ok(out)
+            }
+            _ => read(w, feed),
+        };
         Ok(stages::BSets {
             train: b_windows(&train)?,
             validation: b_windows(&validation)?,
@@ -1235,7 +1336,7 @@ fn r_frames<'s>(
 fn is_off(name: &str, value: &serde_json::Value) -> bool {
     match name {
         "foreground_weight" | "validation" | "unseen_by_d" => value.as_f64() == Some(0.0),
-        "flip" => value.as_bool() == Some(false),
+        "flip" | "cross_fit_d" => value.as_bool() == Some(false),
         "schedule" => value.as_str() == Some("constant"),
         _ => false,
     }
@@ -1527,6 +1628,25 @@ mod tests {
         for (inputs, space) in [(BInputs::S, Space::Image), (BInputs::SLH, Space::Ground)] {
             let (a, h) = (key(&all, inputs, space), key(&held, inputs, space));
             assert_eq!(a.hash(), h.hash(), "{inputs:?} in {space:?}");
+        }
+    }
+
+    #[test]
+    fn cross_fitting_keys_only_the_pixel_bs_that_read_scene_modules() {
+        let key = |b: &rdb_core::config::BConfig, inputs, space| b_key(b, inputs, space, 0);
+        let held = crowd_b(&["b.unseen_by_d=0.5"]);
+        let cross = crowd_b(&["b.unseen_by_d=0.5", "b.cross_fit_d=true"]);
+        let slh = key(&cross, BInputs::SLH, Space::Image);
+        assert_eq!(slh.settings["b"]["cross_fit_d"], true);
+        assert!(
+            key(&held, BInputs::SLH, Space::Image).settings["b"]
+                .get("cross_fit_d")
+                .is_none()
+        );
+        assert_ne!(slh.hash(), key(&held, BInputs::SLH, Space::Image).hash());
+        for (inputs, space) in [(BInputs::S, Space::Image), (BInputs::SLH, Space::Ground)] {
+            let (h, c) = (key(&held, inputs, space), key(&cross, inputs, space));
+            assert_eq!(h.hash(), c.hash(), "{inputs:?} in {space:?}");
         }
     }
 
