@@ -774,9 +774,12 @@ fn robot_fold_reports(layouts: &str, task: &str, fold: &str) {
         "--reports",
         s(&reports),
     ];
+    // A crowd report into the same folder left its bars; this one has none.
+    let run = reports.join("default");
+    std::fs::create_dir_all(run.join("figures")).unwrap();
+    std::fs::write(run.join("figures/scene_bars.png"), b"stale").unwrap();
     let out = ok(&[&["report"][..], &common, &read].concat());
     assert!(out.contains(fold), "{out}");
-    let run = reports.join("default");
     let m = read_json(&run.join("metrics.json"));
     assert!(
         m.get("paper").is_none() && m.get("benchmark").is_none(),

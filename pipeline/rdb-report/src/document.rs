@@ -8,7 +8,7 @@ use base64::Engine;
 use plotters::prelude::*;
 use rdb_eval::{AVERAGE, Metrics, Protocol, Score};
 
-use crate::Result;
+use crate::{Error, Result};
 use crate::figures::{model_colour, png, s};
 use crate::results::{FoldResults, SweepPoint, write_text};
 use crate::transfer::{TransferResults, TransferRow};
@@ -160,8 +160,18 @@ fn fold_sections(
     error_vs_horizon(&out.join("figures/error_vs_horizon.png"), folds)?;
     // Folds of the robot task alone have no paper-protocol scene to bar.
     let bars = !bar_models(m, &scenes).is_empty();
+    let bars_png = out.join("figures/scene_bars.png");
     if bars {
-        scene_bars(&out.join("figures/scene_bars.png"), m, &scenes)?;
+        scene_bars(&bars_png, m, &scenes)?;
+    } else if bars_png.exists() {
+        // An earlier report into this folder drew it; this one has no bars.
+        std::fs::remove_file(&bars_png).map_err(|source| {
+            Error::Core(rdb_core::Error::Io {
+                op: "remove",
+                path: bars_png.clone(),
+                source,
+            })
+        })?;
     }
     temperature(&out.join("figures/temperature.png"), folds)?;
 
