@@ -8,10 +8,10 @@ use base64::Engine;
 use plotters::prelude::*;
 use rdb_eval::{AVERAGE, Metrics, Protocol, Score};
 
-use crate::{Error, Result};
 use crate::figures::{model_colour, png, s};
 use crate::results::{FoldResults, SweepPoint, write_text};
 use crate::transfer::{TransferResults, TransferRow};
+use crate::{Error, Result};
 
 /// The paper's five test scenes, in its tables' order.
 const SCENES: [&str; 5] = ["eth", "hotel", "univ", "zara01", "zara02"];

@@ -191,7 +191,43 @@ impl Default for SimConfig {
     }
 }
 
+/// Why a simulation could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The drawn family asks for no layouts or more than it can place.
+    #[error("{0} drawn layouts: expected 1 to {MAX_DRAWN_CONFIGURATIONS}")]
+    Drawn(usize),
+    /// Fewer training frames than training configurations to share them.
+    #[error(
+        "{frames} training frames cannot be shared by {configurations} configurations: give it more training frames"
+    )]
+    TrainingFrames {
+        /// The training frames.
+        frames: usize,
+        /// The configurations that share them.
+        configurations: usize,
+    },
+    /// A recording could not be written.
+    #[error(transparent)]
+    Log(#[from] rdb_log::Error),
+}
+
 impl SimConfig {
+    /// Whether the family's layouts can be drawn and each given frames.
+    pub fn check(&self) -> Result<(), Error> {
+        if self.layouts == Layouts::Drawn && !(1..=MAX_DRAWN_CONFIGURATIONS).contains(&self.drawn) {
+            return Err(Error::Drawn(self.drawn));
+        }
+        let (frames, configurations) = (self.training_frames(), self.training_configurations());
+        if frames < configurations {
+            return Err(Error::TrainingFrames {
+                frames,
+                configurations,
+            });
+        }
+        Ok(())
+    }
+
     /// Frames the training configurations share.
     pub fn training_frames(&self) -> usize {
         self.training_frames.unwrap_or(4 * self.frames)
@@ -490,15 +526,16 @@ pub fn simulate(config: &Configuration, sim: &SimConfig, path: &Path) -> rdb_log
     file.finish()
 }
 
-/// Writes all the family's configurations into `dir` (`<name>.mcap`), in parallel.
-pub fn simulate_all(dir: &Path, sim: &SimConfig) -> rdb_log::Result<Vec<PathBuf>> {
-    configurations(sim)
-        .par_iter()
-        .map(|c| {
-            let path = dir.join(format!("{}.mcap", c.name));
-            simulate(c, sim, &path).map(|()| path)
-        })
-        .collect()
+/// Writes all the family's configurations into `dir` (`<name>.mcap`), in
+/// parallel, once `sim` passes [`SimConfig::check`].
+pub fn simulate_all(dir: &Path, sim: &SimConfig) -> Result<Vec<PathBuf>, Error> {
+    sim.check()?;
+    let configs = configurations(sim);
+    let paths = configs.par_iter().map(|c| {
+        let path = dir.join(format!("{}.mcap", c.name));
+        simulate(c, sim, &path).map(|()| path)
+    });
+    Ok(paths.collect::<rdb_log::Result<_>>()?)
 }
 
 /// Every configuration's table side by side, each with one round of the
@@ -574,6 +611,31 @@ mod tests {
             frames: 120,
             ..SimConfig::default()
         }
+    }
+
+    #[test]
+    fn a_simulation_refuses_layouts_it_cannot_draw_or_give_frames_and_writes_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let drawn = |n| SimConfig {
+            layouts: Layouts::Drawn,
+            drawn: n,
+            ..small()
+        };
+        for n in [0, MAX_DRAWN_CONFIGURATIONS + 1] {
+            let err = simulate_all(dir.path(), &drawn(n)).unwrap_err().to_string();
+            assert_eq!(err, format!("{n} drawn layouts: expected 1 to 256"));
+        }
+        let starved = SimConfig {
+            training_frames: Some(3),
+            ..small()
+        };
+        let err = simulate_all(dir.path(), &starved).unwrap_err().to_string();
+        assert!(
+            err.starts_with("3 training frames cannot be shared by 4 configurations"),
+            "{err}"
+        );
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+        assert!(drawn(MAX_DRAWN_CONFIGURATIONS).check().is_ok() && small().check().is_ok());
     }
 
     #[test]

@@ -48,15 +48,6 @@ impl SimulateCommand {
                 args.layouts.name()
             );
         }
-        if let Some(n) = args
-            .drawn
-            .filter(|n| !(1..=rdb_sim::MAX_DRAWN_CONFIGURATIONS).contains(n))
-        {
-            anyhow::bail!(
-                "--drawn {n}: expected 1 to {} layouts",
-                rdb_sim::MAX_DRAWN_CONFIGURATIONS
-            );
-        }
         let defaults = rdb_sim::SimConfig::default();
         let sim = rdb_sim::SimConfig {
             seed: args.seed,
@@ -67,13 +58,6 @@ impl SimulateCommand {
             drawn: args.drawn.unwrap_or(defaults.drawn),
             ..defaults
         };
-        if sim.training_frames() < sim.training_configurations() {
-            anyhow::bail!(
-                "{} training frames cannot be shared by {} configurations: pass more --training-frames",
-                sim.training_frames(),
-                sim.training_configurations()
-            );
-        }
         let started = std::time::Instant::now();
         let paths = rdb_sim::simulate_all(&args.out, &sim)
             .with_context(|| format!("simulating into {}", args.out.display()))?;
