@@ -649,6 +649,28 @@ fn report_of_an_untrained_fold_fails_at_once_naming_just_train() {
     );
 }
 
+/// Rebuilding the documents of a run that holds no results fails naming
+/// the folder, rather than announcing a report it never wrote.
+#[test]
+fn documents_of_an_empty_run_fail_naming_its_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let reports = tmp.path().join("r");
+    let err = fails(&[
+        "report",
+        "--documents-only",
+        "--reports",
+        s(&reports),
+        "--run",
+        "none",
+    ]);
+    let run = reports.join("none");
+    assert!(
+        err.contains(&format!("{} holds no fold's", run.display())),
+        "{err}"
+    );
+    assert!(!run.join("report.html").exists());
+}
+
 #[test]
 fn report_names_a_fold_that_is_not_a_scene() {
     let tmp = tempfile::tempdir().unwrap();

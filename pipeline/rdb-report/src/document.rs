@@ -101,7 +101,10 @@ pub fn write_documents(out: &Path) -> Result<()> {
     let folds = FoldResults::load_all(out)?;
     let transfers = TransferResults::load_all(out)?;
     if folds.is_empty() && transfers.is_empty() {
-        return Ok(());
+        return Err(Error::Data(format!(
+            "{} holds no fold's or transfer's results to build documents from: report a fold into it first",
+            out.display()
+        )));
     }
     let m = metrics(&folds, &transfers);
     write_text(
