@@ -8,7 +8,7 @@ use base64::Engine;
 use plotters::prelude::*;
 use rdb_eval::{AVERAGE, Metrics, Protocol, Score};
 
-use crate::figures::{model_colour, png, s};
+use crate::figures::{line_key, model_colour, png, s};
 use crate::results::{FoldResults, SweepPoint, write_text};
 use crate::transfer::{TransferResults, TransferRow};
 use crate::{Error, Result};
@@ -1221,10 +1221,7 @@ fn error_vs_horizon(path: &Path, folds: &[FoldResults]) -> Result<()> {
                     chart.draw_series(LineSeries::new(pts, style))
                 };
                 let dashed = model.contains('@');
-                drawn.map_err(s)?.label(model).legend(move |(x, y)| {
-                    let to = if dashed { x + 8 } else { x + 20 };
-                    PathElement::new(vec![(x, y), (to, y)], style)
-                });
+                (drawn.map_err(s)?.label(model)).legend(move |at| line_key(at, style, dashed));
             }
             chart
                 .configure_series_labels()
@@ -1321,9 +1318,7 @@ fn scene_bars(path: &Path, m: &Metrics, scenes: &[&str]) -> Result<()> {
                 ))
                 .map_err(s)?
                 .label(format!("paper {model}"))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
-                });
+                .legend(move |at| line_key(at, colour.stroke_width(2), true));
         }
         chart
             .configure_series_labels()
@@ -1391,16 +1386,12 @@ fn temperature(path: &Path, folds: &[FoldResults]) -> Result<()> {
                 .draw_series(LineSeries::new(one, colour.stroke_width(3)))
                 .map_err(s)?
                 .label(format!("{fold}: one rollout"))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
-                });
+                .legend(move |at| line_key(at, colour.stroke_width(3), false));
             chart
                 .draw_series(DashedLineSeries::new(best, 6, 4, colour.stroke_width(2)))
                 .map_err(s)?
                 .label(format!("{fold}: best of the samples"))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(1))
-                });
+                .legend(move |at| line_key(at, colour.stroke_width(2), true));
         }
         chart
             .configure_series_labels()

@@ -32,6 +32,19 @@ pub(crate) fn model_colour(model: &str) -> RGBColor {
     }
 }
 
+/// A line's legend key at `(x, y)`, 20 pixels wide: solid, or two dashes
+/// for a dashed series, so that the key looks like the line it names.
+pub(crate) fn line_key<'a, DB: DrawingBackend + 'a>(
+    (x, y): (i32, i32),
+    style: ShapeStyle,
+    dashed: bool,
+) -> impl IntoDynElement<'a, DB, (i32, i32)> + 'a {
+    let (gap_from, gap_to) = if dashed { (8, 12) } else { (10, 10) };
+    EmptyElement::at((x, y))
+        + PathElement::new(vec![(0, 0), (gap_from, 0)], style)
+        + PathElement::new(vec![(gap_to, 0), (20, 0)], style)
+}
+
 fn err(path: &Path) -> impl Fn(String) -> Error + '_ {
     move |message| Error::Figure {
         path: path.to_path_buf(),
