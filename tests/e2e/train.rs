@@ -350,23 +350,24 @@ fn a_second_d_trains_on_the_scenes_d_never_saw_for_the_pixel_bs() {
             assert_eq!(outcome(&out, stage), "trained", "{stage}: {out}");
         }
     }
-    let contract: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(ck.join("zara01/fold.json")).unwrap())
-            .unwrap();
-    let entry = |stage: &str| {
-        let stages = contract["stages"].as_array().unwrap().iter();
-        stages
-            .clone()
-            .find(|s| s["stage"] == stage)
-            .unwrap()
-            .clone()
+    let contract = |root: &Path| -> serde_json::Value {
+        let text = std::fs::read_to_string(root.join("zara01/fold.json")).unwrap();
+        serde_json::from_str(&text).unwrap()
     };
-    assert_eq!(entry("d_cross")["role"]["kind"], "d_cross");
-    assert_eq!(entry("d_cross")["key"], second["key"]);
-    assert_ne!(
-        entry("d_cross")["weights_sha256"],
-        entry("d")["weights_sha256"]
-    );
+    let entry = |root: &Path, stage: &str| {
+        let stages = contract(root)["stages"].as_array().unwrap().clone();
+        stages.into_iter().find(|s| s["stage"] == stage).unwrap()
+    };
+    let second_trained = entry(&ck, "d_cross");
+    assert_eq!(second_trained["role"]["kind"], "d_cross");
+    assert_eq!(second_trained["key"], second["key"]);
+    let weights = |root: &Path, stage: &str| entry(root, stage)["weights_sha256"].clone();
+    assert_ne!(weights(&ck, "d_cross"), weights(&ck, "d"));
+    // The two Ds start from the same weights: with no step taken, they are equal.
+    let still = tmp.path().join("still");
+    let frozen = [&cross[..], &["--set", "d.lr=0.0"]].concat();
+    ok(&train_args(&fixture().tables, &still, &frozen));
+    assert_eq!(weights(&still, "d_cross"), weights(&still, "d"));
 }
 
 #[test]

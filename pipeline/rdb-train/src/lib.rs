@@ -628,6 +628,7 @@ impl<'a> FoldRun<'a> {
             device: &self.device,
             plain: &self.plain,
             seed: self.config.seed,
+            draws_as: &stage.name,
             draws: false,
         }
     }
@@ -802,7 +803,12 @@ impl<'a> FoldRun<'a> {
             upstream.push(adapt_key);
             tables.push(self.test().frames_sha256.as_str());
         }
-        let key = Stage::D.key(config.seed, d_settings(config), &upstream, &tables);
+        let mut settings = d_settings(config);
+        if role == Role::DCross {
+            // It draws as D does (see `d`), which its key records.
+            settings["draws_as"] = Stage::D.name().into();
+        }
+        let key = Stage::D.key(config.seed, settings, &upstream, &tables);
         let len = config.seq_len + 1;
         let mut windows = data::windows(train, len);
         if config.d_test_frames {
@@ -973,12 +979,17 @@ impl<'a> FoldRun<'a> {
         };
         // Empty where no stage that reads them trains.
         let latents = latents.get(plan.first()..).unwrap_or_default();
-        // B(s) may be training: see `stages::seeded`.
-        let init = stages::seeded(&self.device, config.seed, &plan.stage.name, || {
+        // Both Ds draw as D does: from the same weights, in one basis of
+        // `h_t`, as one B reads both. B(s) may be training: see `stages::seeded`.
+        let init = stages::seeded(&self.device, config.seed, Stage::D.name(), || {
             d_config(config).init(&self.device)
         });
+        let run = stages::Run {
+            draws_as: Stage::D.name(),
+            ..self.run(&plan.stage, Stage::D)
+        };
         let (d, report) = stages::fit_d(
-            &self.run(&plan.stage, Stage::D),
+            &run,
             &config.d.optim,
             self.d_optimizer(),
             init,

@@ -59,6 +59,9 @@ pub(crate) struct Run<'a> {
     pub(crate) device: &'a Device,
     pub(crate) plain: &'a Device,
     pub(crate) seed: u64,
+    /// The name its epochs' draws are seeded under (its first pass draws
+    /// the fresh weights): the stage's own but for the second D's.
+    pub(crate) draws_as: &'a str,
     /// Its epochs then hold [`GENERATOR`] throughout, not just through
     /// their first pass (B's scene dropout).
     pub(crate) draws: bool,
@@ -199,7 +202,7 @@ fn epoch<M: Module>(
     n: usize,
     loss: impl Fn(&M, &[usize]) -> Result<Tensor<1>>,
 ) -> Result<(M, EpochLoss)> {
-    let s = epoch_seed(ctx.seed, &ctx.stage.name, e);
+    let s = epoch_seed(ctx.seed, ctx.draws_as, e);
     let mut generator = Some(GENERATOR.lock().unwrap_or_else(|e| e.into_inner()));
     ctx.device.seed(s);
     let mut sum = 0.0;
