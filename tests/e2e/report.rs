@@ -870,6 +870,22 @@ fn robot_fold_reports(layouts: &str, task: &str, fold: &str) {
     // One gripper, 47 windows of 90 frames per configuration.
     assert_eq!(probe["test_windows"].as_u64(), Some(47), "{probe}");
     assert_eq!(probe["train_windows"].as_u64(), Some(4 * 47), "{probe}");
+    if layouts == "untied" {
+        // With half the configurations held out of D, `h` is also fitted on them alone.
+        let held = ["--set", "b.unseen_by_d=0.5"];
+        ok(&[&["train"][..], &common, &held].concat());
+        let run = ["--run", "held"];
+        ok(&[&["probe"][..], &common, &read, &held, &run].concat());
+        let probe = read_json(&reports.join(format!("held/probe/{fold}.json")));
+        let rows = probe["scene_frame"]["rows"].as_array().unwrap();
+        let features: Vec<&str> = rows
+            .iter()
+            .map(|r| r["features"].as_str().unwrap())
+            .collect();
+        assert_eq!(features, ["s", "l", "h", "s,h", "h_unseen"]);
+        let accuracy = rows[4]["test_accuracy"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&accuracy), "{probe}");
+    }
 }
 
 /// One unsupervised transfer row, crowd to robot, through ingest, train and

@@ -672,6 +672,20 @@ mod inputs_labels {
 }
 
 impl BConfig {
+    /// How many of a fold's `train` training scenes, the first ones, D
+    /// trains on when the last `unseen_by_d` of them are B's alone, or why
+    /// that leaves D or B none.
+    pub fn d_scene_count(&self, fold: &str, train: usize) -> Result<usize> {
+        let share = self.unseen_by_d;
+        let held = (train as f64 * share).round() as usize;
+        if share > 0.0 && (held == 0 || held == train) {
+            return Err(Error::Config(format!(
+                "b.unseen_by_d = {share}: fold {fold:?} has {train} training scenes, of which that share is {held}, which leaves D or B none"
+            )));
+        }
+        Ok(train - held)
+    }
+
     /// The paper's training window, 8 steps.
     fn paper_seq_len() -> usize {
         8
@@ -1432,6 +1446,24 @@ mod tests {
             assert!(err.contains(&format!("b.unseen_by_d = {shown}: ")), "{err}");
         }
         assert_eq!(before_b("unseen_by_d").b.unseen_by_d, 0.0);
+    }
+
+    #[test]
+    fn d_keeps_the_first_training_scenes_and_the_bs_reading_it_the_rest() {
+        let count = |share: f64, train| {
+            let b = BConfig {
+                unseen_by_d: share,
+                ..TrainConfig::default().b
+            };
+            b.d_scene_count("eth", train)
+        };
+        assert_eq!(count(0.5, 64).unwrap(), 32);
+        assert_eq!(count(0.25, 4).unwrap(), 3);
+        assert_eq!(count(0.0, 4).unwrap(), 4);
+        for (train, share) in [(4, 0.1), (2, 0.9)] {
+            let e = count(share, train).unwrap_err().to_string();
+            assert!(e.contains("b.unseen_by_d") && e.contains("\"eth\""), "{e}");
+        }
     }
 
     #[test]

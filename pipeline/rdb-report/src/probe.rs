@@ -43,7 +43,9 @@ const L2: f32 = 1e-3;
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ProbeRow {
     /// `s` (the observed track), `l` (l_t), `h` (h_t), `c` (the agent's
-    /// crop), `fg` (its foreground half), or two of them joined (`s,h`).
+    /// crop), `fg` (its foreground half), or two of them joined (`s,h`);
+    /// `h_unseen` is `h` fitted on the training scenes D never saw alone
+    /// (`b.unseen_by_d`), as the Bs that read D learn from them.
     pub features: String,
     /// Feature count.
     pub width: usize,
@@ -151,8 +153,15 @@ pub fn probe_fold(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Resu
         Ok(rdb_models::encode_all(&models.r, images, &device)?)
     };
     let (mut train, mut test) = (Samples::default(), Samples::default());
+    let trains_d = config.b.d_scene_count(fold, config.scenes.len() - 1)?;
+    // Where the training scenes D never saw start among the training samples.
+    let mut unseen_from = None;
     let mut protocol = None;
     for name in &config.scenes {
+        let mut training = config.scenes.iter().filter(|s| *s != fold);
+        if training.position(|s| s == name) == Some(trains_d) {
+            unseen_from = Some(train.y.len());
+        }
         let log = rdb_log::SceneLog::open(&paths.logs.join(format!("{name}.mcap")))?;
         let p = log.meta().protocol;
         let scene = EvalScene::load(&paths.tables, &paths.logs, name, p, encode)?;
@@ -205,12 +214,23 @@ pub fn probe_fold(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Resu
             joined(&test.s_agent, &test.h),
         ),
     ];
+    let mut scene_frame = table(scene_sets, &train.y, &test.y, None, &device)?;
+    if let Some(from) = unseen_from {
+        let probe = Probe::fit(&train.h[from..], &train.y[from..], &device)?;
+        scene_frame.rows.push(ProbeRow {
+            features: "h_unseen".to_string(),
+            width: train.h[0].len(),
+            train_accuracy: probe.accuracy(&train.h[from..], &train.y[from..], &device)?,
+            test_accuracy: probe.accuracy(&test.h, &test.y, &device)?,
+            cv_error_explained: None,
+        });
+    }
     Ok(ProbeResults {
         fold: fold.to_string(),
         horizon: protocol.max_horizon(),
         train_windows: train.y.len(),
         test_windows: test.y.len(),
-        scene_frame: table(scene_sets, &train.y, &test.y, None, &device)?,
+        scene_frame,
         agent_frame: table(
             agent_sets,
             &train.y_agent,

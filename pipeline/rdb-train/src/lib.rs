@@ -555,7 +555,7 @@ impl<'a> FoldRun<'a> {
             .filter(|s| *s != fold)
             .map(|s| SceneTables::load(&paths.tables, s))
             .collect::<Result<_, _>>()?;
-        let d_scene_count = d_scene_count(fold, scenes.len(), config.b.unseen_by_d)?;
+        let d_scene_count = config.b.d_scene_count(fold, scenes.len())?;
         scenes.push(SceneTables::load(&paths.tables, fold)?);
         let bench = benchmark_split(fold, paths)?
             .iter()
@@ -1306,18 +1306,6 @@ impl<'a> FoldRun<'a> {
     }
 }
 
-/// How many of a fold's `train` training scenes D trains on when the last
-/// `share` of them are B's alone, or why that leaves D or B none.
-fn d_scene_count(fold: &str, train: usize, share: f64) -> Result<usize> {
-    let held = (train as f64 * share).round() as usize;
-    if share > 0.0 && (held == 0 || held == train) {
-        return Err(Error::Config(format!(
-            "b.unseen_by_d = {share}: fold {fold:?} has {train} training scenes, of which that share is {held}, which leaves D or B none"
-        )));
-    }
-    Ok(train - held)
-}
-
 /// R's frames: every image of `scenes`, each with its scene's background
 /// of `backgrounds` (one per scene, or none when `weight` is 0).
 fn r_frames<'s>(
@@ -1658,17 +1646,6 @@ mod tests {
         for (inputs, space) in [(BInputs::S, Space::Image), (BInputs::SLH, Space::Ground)] {
             let (h, c) = (key(&held, inputs, space), key(&cross, inputs, space));
             assert_eq!(h.hash(), c.hash(), "{inputs:?} in {space:?}");
-        }
-    }
-
-    #[test]
-    fn d_keeps_the_first_training_scenes_and_the_bs_reading_it_the_rest() {
-        assert_eq!(d_scene_count("f", 64, 0.5).unwrap(), 32);
-        assert_eq!(d_scene_count("f", 4, 0.25).unwrap(), 3);
-        assert_eq!(d_scene_count("f", 4, 0.0).unwrap(), 4);
-        for (train, share) in [(4, 0.1), (2, 0.9)] {
-            let e = d_scene_count("eth", train, share).unwrap_err().to_string();
-            assert!(e.contains("b.unseen_by_d") && e.contains("\"eth\""), "{e}");
         }
     }
 
