@@ -773,8 +773,9 @@ impl<'a> FoldRun<'a> {
     }
 
     /// D's stage: on the training scenes (the first of them, with
-    /// `b.unseen_by_d`), R's latents and every agent's position; with `d_test_frames`, also the test scene's adaptation
-    /// frames as the adapted R encodes them (a D_unsup: no positions).
+    /// `b.unseen_by_d`), R's latents and every agent's position; with
+    /// `d_test_frames`, also the test scene's adaptation frames as the
+    /// adapted R encodes them (a D_unsup: no positions).
     fn d_plan(&self, r_key: &str, adapt_key: &str) -> DPlan<'a> {
         self.d_plan_on(Role::D, 0..self.d_scene_count, r_key, adapt_key)
     }
@@ -804,10 +805,13 @@ impl<'a> FoldRun<'a> {
             tables.push(self.test().frames_sha256.as_str());
         }
         let mut settings = d_settings(config);
-        if role == Role::DCross {
+        let name = if role == Role::DCross {
             // It draws as D does (see `d`), which its key records.
             settings["draws_as"] = Stage::D.name().into();
-        }
+            D_CROSS
+        } else {
+            Stage::D.name()
+        };
         let key = Stage::D.key(config.seed, settings, &upstream, &tables);
         let len = config.seq_len + 1;
         let mut windows = data::windows(train, len);
@@ -817,11 +821,6 @@ impl<'a> FoldRun<'a> {
             windows.extend(data::windows_in(test, self.adapt_n(), len));
         }
         let batches = stages::batches(windows.len(), config.d.optim.batch);
-        let name = if role == Role::DCross {
-            D_CROSS
-        } else {
-            Stage::D.name()
-        };
         let stage = self.stage(name, &key, config.d.optim.epochs, batches);
         DPlan {
             stage,
@@ -892,8 +891,8 @@ impl<'a> FoldRun<'a> {
                     }
                 };
                 // B(s) and B(s, c) read neither R nor D, so they need
-                // neither trained first.
-                // The second D reads pixel-space windows alone.
+                // neither trained first; the second D forms `h_t` for
+                // pixel-space windows alone.
                 let upstream: Vec<&str> = match (inputs.reads_scene(), space) {
                     (false, _) => Vec::new(),
                     (true, Space::Image) => [&[r_key], d_keys].concat(),
@@ -1030,13 +1029,13 @@ impl<'a> FoldRun<'a> {
         let (d, bs) = self.train_bs(now, reports, |reports| {
             let d = self.d(d_plan, latents, reports).and_then(|d| {
                 let frozen = d.module.valid();
-                let cross = (cross.map(|c| self.d(c, latents, reports)))
+                let second = (cross.map(|c| self.d(c, latents, reports)))
                     .transpose()?
                     .map(|c| c.module.valid());
                 let modules = SceneModules {
                     r,
                     d: &frozen,
-                    cross: cross.as_ref(),
+                    cross: second.as_ref(),
                     latents,
                 };
                 later.extend(self.b_jobs(scene, Some(modules))?);
