@@ -58,6 +58,9 @@ impl SimulateCommand {
             drawn: args.drawn.unwrap_or(defaults.drawn),
             ..defaults
         };
+        // Checked here too, to name the flags that set what is refused.
+        sim.check()
+            .context("checking --layouts, --drawn and --training-frames")?;
         let started = std::time::Instant::now();
         let paths = rdb_sim::simulate_all(&args.out, &sim)
             .with_context(|| format!("simulating into {}", args.out.display()))?;
