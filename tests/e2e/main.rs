@@ -387,8 +387,8 @@ fn drawn_layouts_by_count_and_their_refusals() {
         "--training-frames",
         "90",
     ]));
-    assert!(out.contains("4 recordings"), "{out}");
-    for name in ["drawn01", "drawn02", "drawn03", "untied_acw"] {
+    assert!(out.contains("5 recordings"), "{out}");
+    for name in ["drawn01", "drawn02", "drawn03", "untied_val", "untied_acw"] {
         assert!(out_dir.join(format!("{name}.mcap")).is_file(), "{name}");
     }
     assert!(!out_dir.join("drawn04.mcap").exists());

@@ -7,7 +7,9 @@
 //! fifth anticlockwise; the untied layouts ([`Layouts::Untied`]) train on
 //! orders that turn both ways, so that colour order and turning direction
 //! come apart, and the drawn layouts ([`Layouts::Drawn`]) on sixteen (or
-//! [`SimConfig::drawn`]) such orders drawn from the seed.
+//! [`SimConfig::drawn`]) such orders drawn from the seed. Those two families
+//! also write a validation configuration ([`Part::Validation`]), of the
+//! test's kind on a ring of its own, to choose settings on.
 //! Each configuration is written as the MCAP recording a robot logger would
 //! produce: a camera channel of `foxglove.RawImage` and a gripper position
 //! channel in pixels. Everything is drawn from the seed: same seed, same bytes.
@@ -74,6 +76,10 @@ pub const MAX_DRAWN_CONFIGURATIONS: usize = 256;
 /// that the untied and drawn families share it.
 const TEST_STREAM: u64 = 4;
 
+/// The rng stream of the validation configuration, past every training
+/// stream of every family (the drawn ones end at `TEST_STREAM + 256`).
+const VALIDATION_STREAM: u64 = 1 << 20;
+
 impl Layouts {
     /// The name in the recordings' metadata and on the command line.
     pub fn name(self) -> &'static str {
@@ -126,6 +132,41 @@ impl Layouts {
         match self {
             Self::Paper => (Self::Paper, "acw"),
             Self::Untied | Self::Drawn => (Self::Untied, "untied_acw"),
+        }
+    }
+
+    /// The family whose validation configuration this one writes, and its
+    /// name: the untied and drawn families share one, as they share the
+    /// test; the paper's has none, as the paper's experiment had none.
+    fn validation(self) -> Option<(Self, &'static str)> {
+        match self {
+            Self::Paper => None,
+            Self::Untied | Self::Drawn => Some((Self::Untied, "untied_val")),
+        }
+    }
+}
+
+/// What a configuration is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Part {
+    /// Trained on.
+    Training,
+    /// Never trained on; settings are chosen on it, so that nothing is
+    /// chosen on the test. Of the test's kind (anticlockwise all the way
+    /// round) on a ring of its own.
+    Validation,
+    /// Scored.
+    Test,
+}
+
+impl Part {
+    /// The name in `rdb simulate`'s table.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Training => "training",
+            Self::Validation => "validation",
+            Self::Test => "test",
         }
     }
 }
@@ -250,13 +291,16 @@ pub struct Configuration {
     pub name: String,
     /// The family whose recording this is, in its metadata.
     pub layouts: Layouts,
+    /// Training, validation or test.
+    pub part: Part,
     /// Frames of its recording.
     pub frames: usize,
     /// Gear centres (row, col) in visiting order.
     pub gears: [(f64, f64); 5],
 }
 
-/// A family's configurations, the test one last: the gears on a jittered
+/// A family's configurations, training ones first, then the validation
+/// one if the family has it, the test one last: the gears on a jittered
 /// ring, each colour at its slot of [`Layouts`].
 pub fn configurations(sim: &SimConfig) -> Vec<Configuration> {
     let n = sim.training_configurations();
@@ -273,19 +317,28 @@ pub fn configurations(sim: &SimConfig) -> Vec<Configuration> {
             Configuration {
                 name: sim.layouts.training_name(i),
                 layouts: sim.layouts,
+                part: Part::Training,
                 frames: sim.training_frames() / n,
                 gears: ring(sim, slots, &mut rng),
             }
         })
         .collect();
-    let (family, name) = sim.layouts.test();
-    let mut rng = stream_rng(sim, TEST_STREAM);
-    configs.push(Configuration {
-        name: name.to_string(),
-        layouts: family,
-        frames: sim.frames,
-        gears: ring(sim, ACW, &mut rng),
-    });
+    let held_out = sim
+        .layouts
+        .validation()
+        .map(|v| (v, Part::Validation, VALIDATION_STREAM))
+        .into_iter()
+        .chain([(sim.layouts.test(), Part::Test, TEST_STREAM)]);
+    for ((family, name), part, stream) in held_out {
+        let mut rng = stream_rng(sim, stream);
+        configs.push(Configuration {
+            name: name.to_string(),
+            layouts: family,
+            part,
+            frames: sim.frames,
+            gears: ring(sim, ACW, &mut rng),
+        });
+    }
     configs
 }
 
@@ -335,13 +388,15 @@ pub fn order(config: &Configuration, size: u32) -> &'static str {
     }
 }
 
-/// Of the colour-order transitions of the training configurations (all
-/// but the last), the share whose next gear in colour order is not the
+/// Of the colour-order transitions of the training configurations, the share whose next gear in colour order is not the
 /// next gear clockwise, told from the gears' positions alone: 0 for the
 /// paper's layouts, where no training window can tell the colour rule
 /// from the turning direction.
 pub fn untied_share(configs: &[Configuration], size: u32) -> f64 {
-    let training = &configs[..configs.len().saturating_sub(1)];
+    let training: Vec<&Configuration> = configs
+        .iter()
+        .filter(|c| c.part == Part::Training)
+        .collect();
     let differ: usize = training
         .iter()
         .map(|c| {
@@ -547,7 +602,7 @@ pub fn layouts_picture(sim: &SimConfig) -> RgbImage {
     let scale = 2u32;
     let side = sim.size * scale;
     let gap = 8;
-    // Rows of at most six panels, the test configuration last.
+    // Rows of at most six panels, the held-out configurations last.
     let columns = configs.len().min(6) as u32;
     let rows = (configs.len() as u32).div_ceil(columns);
     let (width, height) = (columns * (side + gap) - gap, rows * (side + gap) - gap);
@@ -690,7 +745,14 @@ mod tests {
         let orders: Vec<&str> = configs.iter().map(|c| order(c, untied.size)).collect();
         assert_eq!(
             orders,
-            ["mixed", "mixed", "mixed", "mixed", "anticlockwise"]
+            [
+                "mixed",
+                "mixed",
+                "mixed",
+                "mixed",
+                "anticlockwise",
+                "anticlockwise"
+            ]
         );
         let paper_orders: Vec<&str> = configurations(&paper)
             .iter()
@@ -699,9 +761,9 @@ mod tests {
         assert_eq!(paper_orders[..4], ["clockwise"; 4]);
         // Its test configuration is the paper's: anticlockwise all the way.
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let test = swept_angle(&gripper_path(&configs[4], &untied, &mut rng), untied.size);
+        let test = swept_angle(&gripper_path(&configs[5], &untied, &mut rng), untied.size);
         assert!(test > 4.0 * TAU, "{test}");
-        assert_eq!(configs[4].name, "untied_acw");
+        assert_eq!(configs[5].name, "untied_acw");
     }
 
     #[test]
@@ -733,7 +795,7 @@ mod tests {
             ..small()
         };
         let configs = configurations(&drawn);
-        assert_eq!(configs.len(), DRAWN_CONFIGURATIONS + 1);
+        assert_eq!(configs.len(), DRAWN_CONFIGURATIONS + 2);
         assert_eq!(configs[0].name, "drawn01");
         let training = &configs[..DRAWN_CONFIGURATIONS];
         assert!(training.iter().all(|c| order(c, drawn.size) == "mixed"));
@@ -764,9 +826,12 @@ mod tests {
             ..small()
         };
         let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
-        simulate(&configs[DRAWN_CONFIGURATIONS], &drawn, &a).unwrap();
-        simulate(&configurations(&untied)[4], &untied, &b).unwrap();
-        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        for k in [1, 2] {
+            let theirs = configurations(&untied);
+            simulate(&configs[configs.len() - k], &drawn, &a).unwrap();
+            simulate(&theirs[theirs.len() - k], &untied, &b).unwrap();
+            assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        }
         let meta = |path: &Path| {
             rdb_log::McapRecording::open(path)
                 .unwrap()
@@ -793,14 +858,25 @@ mod tests {
             ..sixteen.clone()
         };
         let (a, b) = (configurations(&sixteen), configurations(&many));
-        assert_eq!(b.len(), 65);
+        assert_eq!(b.len(), 66);
         assert_eq!(b[63].name, "drawn64");
         assert!(a[..16].iter().zip(&b).all(|(x, y)| x.gears == y.gears));
         assert!(b[..64].iter().all(|c| c.frames == many.frames * 4 / 64));
         assert!(b[..64].iter().all(|c| order(c, many.size) == "mixed"));
-        // The test configuration is the same whatever the count.
-        assert_eq!(a[16].gears, b[64].gears);
-        assert_eq!(a[16].frames, b[64].frames);
+        // The held-out configurations are the same whatever the count.
+        assert_eq!(a[16..].len(), 2);
+        assert!(
+            a[16..]
+                .iter()
+                .zip(&b[64..])
+                .all(|(x, y)| x.gears == y.gears)
+        );
+        assert!(
+            a[16..]
+                .iter()
+                .zip(&b[64..])
+                .all(|(x, y)| x.frames == y.frames)
+        );
         // More frames to share, the same layouts and test.
         let longer = SimConfig {
             training_frames: Some(8000),
@@ -809,7 +885,52 @@ mod tests {
         let c = configurations(&longer);
         assert!(c[..64].iter().all(|c| c.frames == 125));
         assert!(b.iter().zip(&c).all(|(x, y)| x.gears == y.gears));
-        assert_eq!(c[64].frames, b[64].frames);
+        assert_eq!(c[65].frames, b[65].frames);
+    }
+
+    #[test]
+    fn the_validation_layout_is_of_the_test_s_kind_on_a_ring_of_its_own() {
+        let paper = configurations(&SimConfig::default());
+        assert!(paper.iter().all(|c| c.part != Part::Validation));
+        let drawn = SimConfig {
+            layouts: Layouts::Drawn,
+            drawn: MAX_DRAWN_CONFIGURATIONS,
+            ..SimConfig::default()
+        };
+        let configs = configurations(&drawn);
+        let parts: Vec<Part> = configs[configs.len() - 2..]
+            .iter()
+            .map(|c| c.part)
+            .collect();
+        assert_eq!(parts, [Part::Validation, Part::Test]);
+        let (val, test) = (&configs[configs.len() - 2], &configs[configs.len() - 1]);
+        assert_eq!(val.name, "untied_val");
+        assert_eq!(order(val, drawn.size), "anticlockwise");
+        assert_eq!(val.frames, test.frames);
+        // Its own ring: no gear within a few pixels of another layout's gear
+        // in the same colour slot for all five.
+        let same = |a: &Configuration, b: &Configuration| {
+            a.gears
+                .iter()
+                .zip(&b.gears)
+                .all(|(x, y)| (x.0 - y.0).hypot(x.1 - y.1) < 3.0)
+        };
+        assert!(
+            configs
+                .iter()
+                .filter(|c| c.name != val.name)
+                .all(|c| !same(c, val))
+        );
+        // Only the training configurations count in the tie-breaking share.
+        let training: Vec<Configuration> = configs
+            .iter()
+            .filter(|c| c.part == Part::Training)
+            .cloned()
+            .collect();
+        assert_eq!(
+            untied_share(&configs, drawn.size),
+            untied_share(&training, drawn.size)
+        );
     }
 
     #[test]

@@ -75,13 +75,17 @@ impl SimulateCommand {
             .map(|(c, p)| {
                 vec![
                     c.name.clone(),
+                    c.part.name().to_string(),
                     rdb_sim::order(c, sim.size).to_string(),
                     c.frames.to_string(),
                     p.display().to_string(),
                 ]
             })
             .collect();
-        print_table(&["configuration", "order", "frames", "written"], &rows);
+        print_table(
+            &["configuration", "part", "order", "frames", "written"],
+            &rows,
+        );
         println!(
             "{} layouts: in {:.0} % of the training transitions the next gear in colour order is not the next clockwise",
             sim.layouts.name(),
