@@ -64,6 +64,11 @@ robot *args="":
     {{rdb}} train --task {{robot_task}} --fold {{robot_fold}} {{args}}
     {{rdb}} report --task {{robot_task}} --fold {{robot_fold}} {{args}}
 
+# The robot task's validation fold, where settings are chosen (untied and drawn layouts only): `just layouts=drawn robot-validate`, into reports/validation.
+robot-validate *args="":
+    {{rdb}} train --task {{robot_task}} --fold robot_{{layouts}}_val {{args}}
+    {{rdb}} report --task {{robot_task}} --fold robot_{{layouts}}_val --run validation {{args}}
+
 # Probe a trained fold: how well a linear classifier reads where the agent goes from the track, l_t and h_t (reports/default/probe/).
 probe fold *args="":
     {{rdb}} probe --fold {{fold}} {{args}}

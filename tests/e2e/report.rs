@@ -698,8 +698,8 @@ fn assert_robot_log_scores(log: &Path, model: &str, which: Scored, score: &Value
     );
 }
 
-/// Simulates the five gripper recordings of a layout family (90 frames),
-/// ingests them into `logs` and builds their tables in `tables`.
+/// Simulates the gripper recordings of a layout family (90 frames), ingests
+/// them into `logs` and builds their tables in `tables`.
 fn robot_recordings(dir: &Path, logs: &Path, tables: &Path, layouts: &str) {
     let robot = dir.join("robot");
     ok(&[
@@ -715,8 +715,15 @@ fn robot_recordings(dir: &Path, logs: &Path, tables: &Path, layouts: &str) {
     let pics = dir.join("p");
     let mut written = Vec::new();
     let names = match layouts {
-        "paper" => ["cw1", "cw2", "cw3", "cw4", "acw"],
-        _ => ["untied1", "untied2", "untied3", "untied4", "untied_acw"],
+        "paper" => &["cw1", "cw2", "cw3", "cw4", "acw"][..],
+        _ => &[
+            "untied1",
+            "untied2",
+            "untied3",
+            "untied4",
+            "untied_val",
+            "untied_acw",
+        ],
     };
     for name in names {
         ok(&[
@@ -871,6 +878,33 @@ fn robot_fold_reports(layouts: &str, task: &str, fold: &str) {
     assert_eq!(probe["test_windows"].as_u64(), Some(47), "{probe}");
     assert_eq!(probe["train_windows"].as_u64(), Some(4 * 47), "{probe}");
     if layouts == "untied" {
+        // The validation fold trains on what the test fold trains on, and
+        // neither reads the other's configuration.
+        let planned = |fold: &str| -> Vec<String> {
+            let mut args = [&["train"][..], &common, &["--plan"]].concat();
+            let at = args.iter().position(|a| *a == "--fold").unwrap() + 1;
+            args[at] = fold;
+            let plan: serde_json::Value = serde_json::from_str(&ok(&args)).unwrap();
+            let units = plan["units"].as_array().unwrap().iter();
+            let inputs = units.flat_map(|u| u["inputs"].as_array().unwrap().iter());
+            inputs.map(|i| i.as_str().unwrap().to_string()).collect()
+        };
+        let (val, test) = (planned("robot_untied_val"), planned(fold));
+        assert!(
+            val.iter().all(|i| !i.contains("robot_untied_acw")),
+            "{val:?}"
+        );
+        assert!(
+            test.iter().all(|i| !i.contains("robot_untied_val")),
+            "{test:?}"
+        );
+        let tables_of =
+            |inputs: &[String], scene: &str| inputs.iter().filter(|i| i.contains(scene)).count();
+        for k in 1..=4 {
+            let scene = format!("robot_untied{k}.");
+            assert!(tables_of(&val, &scene) > 0);
+            assert_eq!(tables_of(&val, &scene), tables_of(&test, &scene));
+        }
         // With half the configurations held out of D, `h` is also fitted on them alone.
         let held = ["--set", "b.unseen_by_d=0.5"];
         ok(&[&["train"][..], &common, &held].concat());

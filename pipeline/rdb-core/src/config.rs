@@ -33,6 +33,10 @@ pub struct TrainConfig {
     pub seed: u64,
     /// The scenes of the leave-one-out folds (frame and agent tables of these names).
     pub scenes: Vec<String>,
+    /// Scenes of `scenes` that no fold trains on, only ever a fold's test
+    /// scene: the robot tasks' validation and test configurations, so that
+    /// the fold that chooses settings on one never trains on the other.
+    pub test_only: Vec<String>,
     /// D's training window: `seq_len` steps, each predicting the next frame
     /// (B's is `b.seq_len`).
     pub seq_len: usize,
@@ -393,6 +397,7 @@ impl Default for TrainConfig {
             scenes: ["eth", "hotel", "univ", "zara01", "zara02"]
                 .map(String::from)
                 .to_vec(),
+            test_only: Vec::new(),
             seq_len: 8,
             max_agents: 50,
             adapt_fraction: 1.0,
@@ -910,6 +915,12 @@ impl TrainConfig {
             node.insert(parts[parts.len() - 1].to_string(), value);
         }
         let config: Self = table.try_into().map_err(|e| Error::Config(e.to_string()))?;
+        if let Some(name) = config.test_only.iter().find(|s| !config.scenes.contains(s)) {
+            return Err(Error::Config(format!(
+                "test_only scene {name:?} is not one of the scenes {:?}",
+                config.scenes
+            )));
+        }
         if config.eval.samples == 0 || config.eval.sweep_stride == 0 {
             return Err(Error::Config(
                 "eval.samples and eval.sweep_stride must be positive".to_string(),
@@ -1039,6 +1050,30 @@ impl TrainConfig {
     /// A config from its whole TOML text, as [`Self::to_toml`] writes it.
     pub fn from_toml(text: &str) -> Result<Self> {
         toml::from_str(text).map_err(|e| Error::Config(e.to_string()))
+    }
+
+    /// The scenes fold `fold` trains on, in the order of `scenes`: all but
+    /// the fold's own and the `test_only` ones.
+    pub fn training_scenes(&self, fold: &str) -> Result<Vec<&str>> {
+        if !self.scenes.iter().any(|s| s == fold) {
+            return Err(Error::Config(format!(
+                "fold {fold:?} is not one of the scenes {:?}",
+                self.scenes
+            )));
+        }
+        let train: Vec<&str> = self
+            .scenes
+            .iter()
+            .filter(|s| *s != fold && !self.test_only.contains(s))
+            .map(String::as_str)
+            .collect();
+        if train.is_empty() {
+            return Err(Error::Config(format!(
+                "fold {fold:?} has no training scene: the others {:?} are test_only",
+                self.test_only
+            )));
+        }
+        Ok(train)
     }
 }
 
@@ -1589,17 +1624,19 @@ mod tests {
         assert_eq!(
             TrainConfig {
                 scenes: c.scenes.clone(),
+                test_only: Vec::new(),
                 ..untied
             },
             c,
             "the untied task is the robot task on other scenes"
         );
         let drawn = TrainConfig::load(Task::RobotDrawn, None, &["r.epochs=1".into()]).unwrap();
-        assert_eq!(drawn.scenes.len(), 17);
+        assert_eq!(drawn.scenes.len(), 18);
         assert_eq!(drawn.scenes[0], "robot_drawn01");
         assert_eq!(
             TrainConfig {
                 scenes: c.scenes.clone(),
+                test_only: Vec::new(),
                 ..drawn
             },
             c,
@@ -1610,5 +1647,40 @@ mod tests {
         assert_eq!(c.b.rollout, 0);
         assert_eq!(c.d, TrainConfig::default().d);
         assert!(Task::parse("boat").is_err());
+    }
+
+    #[test]
+    fn no_fold_trains_on_a_test_only_scene_and_the_validation_fold_skips_the_test() {
+        for task in [Task::RobotUntied, Task::RobotDrawn] {
+            let c = TrainConfig::load(task, None, &[]).unwrap();
+            let [val, test] = &c.test_only[..] else {
+                panic!("{task}: {:?}", c.test_only)
+            };
+            assert_eq!(c.scenes.last(), Some(test), "{task}: the test stays last");
+            for fold in [val, test, &c.scenes[0]] {
+                let train = c.training_scenes(fold).unwrap();
+                assert!(!train.contains(&val.as_str()) && !train.contains(&test.as_str()));
+                assert_eq!(
+                    train.len() + 2 + usize::from(fold == &c.scenes[0]),
+                    c.scenes.len()
+                );
+            }
+        }
+        let crowd = TrainConfig::default();
+        assert_eq!(
+            crowd.training_scenes("eth").unwrap(),
+            ["hotel", "univ", "zara01", "zara02"]
+        );
+        let err = crowd.training_scenes("boat").unwrap_err().to_string();
+        assert!(err.contains("\"boat\" is not one of the scenes"), "{err}");
+        let load = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            TrainConfig::load(Task::Crowd, None, &sets)
+        };
+        let err = load(&[r#"test_only=["zara03"]"#]).unwrap_err().to_string();
+        assert!(err.contains("test_only scene \"zara03\""), "{err}");
+        let pair = load(&[r#"scenes=["eth","hotel"]"#, r#"test_only=["hotel"]"#]).unwrap();
+        let err = pair.training_scenes("eth").unwrap_err().to_string();
+        assert!(err.contains("no training scene"), "{err}");
     }
 }

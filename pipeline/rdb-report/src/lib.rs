@@ -422,10 +422,9 @@ fn fit_cv_noise(
 ) -> Result<Option<CvNoise>> {
     let names: Vec<String> = match protocol {
         Protocol::Paper | Protocol::Robot => config
-            .scenes
-            .iter()
-            .filter(|s| *s != fold)
-            .cloned()
+            .training_scenes(fold)?
+            .into_iter()
+            .map(String::from)
             .collect(),
         Protocol::Benchmark => rdb_core::Manifest::load(&paths.manifest)?
             .scene
@@ -746,12 +745,7 @@ fn score_fold(
 /// fold that is not a scene of the config, was never trained, or trained
 /// with other settings fails here, before anything is read or written.
 fn open_fold(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Result<FoldContract> {
-    if !config.scenes.iter().any(|s| s == fold) {
-        return Err(Error::Data(format!(
-            "fold {fold:?} is not one of the scenes {:?}",
-            config.scenes
-        )));
-    }
+    config.training_scenes(fold)?;
     Ok(FoldContract::open(
         &paths.contract_path(fold),
         fold,

@@ -153,13 +153,13 @@ pub fn probe_fold(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Resu
         Ok(rdb_models::encode_all(&models.r, images, &device)?)
     };
     let (mut train, mut test) = (Samples::default(), Samples::default());
-    let trains_d = config.b.d_scene_count(fold, config.scenes.len() - 1)?;
+    let training = config.training_scenes(fold)?;
+    let trains_d = config.b.d_scene_count(fold, training.len())?;
     // Where the training scenes D never saw start among the training samples.
     let mut unseen_from = None;
     let mut protocol = None;
-    for name in &config.scenes {
-        let mut training = config.scenes.iter().filter(|s| *s != fold);
-        if training.position(|s| s == name) == Some(trains_d) {
+    for name in training.iter().copied().chain([fold]) {
+        if training.get(trains_d) == Some(&name) {
             unseen_from = Some(train.y.len());
         }
         let log = rdb_log::SceneLog::open(&paths.logs.join(format!("{name}.mcap")))?;

@@ -543,16 +543,9 @@ impl<'a> FoldRun<'a> {
         force: Option<Stage>,
         reporter: &'a dyn Reporter,
     ) -> Result<Self> {
-        if !config.scenes.iter().any(|s| s == fold) {
-            return Err(Error::Config(format!(
-                "fold {fold:?} is not one of the scenes {:?}",
-                config.scenes
-            )));
-        }
         let mut scenes: Vec<SceneTables> = config
-            .scenes
-            .iter()
-            .filter(|s| *s != fold)
+            .training_scenes(fold)?
+            .into_iter()
             .map(|s| SceneTables::load(&paths.tables, s))
             .collect::<Result<_, _>>()?;
         let d_scene_count = config.b.d_scene_count(fold, scenes.len())?;
