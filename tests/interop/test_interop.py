@@ -74,6 +74,8 @@ def test_rerun_converts_log_with_camera_images(logs_dir, name, tmp_path):
     rrd = tmp_path / f"{name}.rrd"
     subprocess.run(["rerun", "mcap", "convert", str(logs_dir / f"{name}.mcap"), "-o", str(rrd)], check=True, capture_output=True)
     out = subprocess.run(["rerun", "rrd", "print", str(rrd)], check=True, capture_output=True, text=True).stdout
+    # pytest keeps the last runs' folders; the logs' .rrd copies fill a gigabyte per run.
+    rrd.unlink()
     image_rows = [l for l in out.splitlines() if "/camera/image" in l and ("EncodedImage:blob" in l or "Image:buffer" in l)]
     assert image_rows, out[-2000:]
 
