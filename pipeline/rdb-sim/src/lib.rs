@@ -388,10 +388,10 @@ pub fn order(config: &Configuration, size: u32) -> &'static str {
     }
 }
 
-/// Of the colour-order transitions of the training configurations, the share whose next gear in colour order is not the
-/// next gear clockwise, told from the gears' positions alone: 0 for the
-/// paper's layouts, where no training window can tell the colour rule
-/// from the turning direction.
+/// Of the colour-order transitions of the training configurations, the
+/// share whose next gear in colour order is not the next gear clockwise,
+/// told from the gears' positions alone: 0 for the paper's layouts, where
+/// no training window can tell the colour rule from the turning direction.
 pub fn untied_share(configs: &[Configuration], size: u32) -> f64 {
     let training: Vec<&Configuration> = configs
         .iter()
