@@ -1613,7 +1613,7 @@ mod tests {
     }
 
     #[test]
-    fn robot_task_changes_scenes_latent_slots_and_rollout_only() {
+    fn robot_tasks_change_scenes_latent_slots_and_b_only() {
         let c = TrainConfig::load(Task::Robot, None, &["r.epochs=1".into()]).unwrap();
         assert_eq!(c.scenes.last().map(String::as_str), Some("robot_acw"));
         let untied = TrainConfig::load(Task::RobotUntied, None, &["r.epochs=1".into()]).unwrap();
@@ -1633,10 +1633,14 @@ mod tests {
         let drawn = TrainConfig::load(Task::RobotDrawn, None, &["r.epochs=1".into()]).unwrap();
         assert_eq!(drawn.scenes.len(), 18);
         assert_eq!(drawn.scenes[0], "robot_drawn01");
+        // Its B's windows and scene dropout were chosen on its validation fold.
+        assert_eq!((drawn.b.seq_len, c.b.seq_len), (44, 8));
+        assert_eq!((drawn.b.scene_dropout, c.b.scene_dropout), (0.5, 0.0));
         assert_eq!(
             TrainConfig {
                 scenes: c.scenes.clone(),
                 test_only: Vec::new(),
+                b: c.b.clone(),
                 ..drawn
             },
             c,
