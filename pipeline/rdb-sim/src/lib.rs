@@ -907,8 +907,8 @@ mod tests {
         assert_eq!(val.name, "untied_val");
         assert_eq!(order(val, drawn.size), "anticlockwise");
         assert_eq!(val.frames, test.frames);
-        // Its own ring: no gear within a few pixels of another layout's gear
-        // in the same colour slot for all five.
+        // Its own ring: no other configuration has all five gears, colour
+        // by colour, within 3 pixels of its own.
         let same = |a: &Configuration, b: &Configuration| {
             a.gears
                 .iter()
