@@ -155,29 +155,28 @@ pub fn probe_fold(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Resu
     let (mut train, mut test) = (Samples::default(), Samples::default());
     let training = config.training_scenes(fold)?;
     let trains_d = config.b.d_scene_count(fold, training.len())?;
+    let load = |name: &str| -> Result<(EvalScene, Protocol)> {
+        let log = rdb_log::SceneLog::open(&paths.logs.join(format!("{name}.mcap")))?;
+        let protocol = log.meta().protocol;
+        let scene = EvalScene::load(&paths.tables, &paths.logs, name, protocol, encode)?;
+        Ok((scene, protocol))
+    };
     // Where the training scenes D never saw start among the training samples.
     let mut unseen_from = None;
-    let mut protocol = None;
-    for name in training.iter().copied().chain([fold]) {
-        if training.get(trains_d) == Some(&name) {
+    for (i, name) in training.iter().enumerate() {
+        if i == trains_d {
             unseen_from = Some(train.y.len());
         }
-        let log = rdb_log::SceneLog::open(&paths.logs.join(format!("{name}.mcap")))?;
-        let p = log.meta().protocol;
-        let scene = EvalScene::load(&paths.tables, &paths.logs, name, p, encode)?;
-        if name == fold {
-            let windows = rdb_eval::windows(p, &scene.norm);
-            crate::figures::crops(
-                &ProbeResults::crops_path(&paths.out, fold),
-                &scene,
-                &windows,
-            )?;
-        }
-        let into = if name == fold { &mut test } else { &mut train };
-        add_scene(into, &scene, &models, config, &device)?;
-        protocol = Some(p);
+        add_scene(&mut train, &load(name)?.0, &models, config, &device)?;
     }
-    let protocol = protocol.ok_or_else(|| Error::Data("the config lists no scenes".into()))?;
+    let (scene, protocol) = load(fold)?;
+    let windows = rdb_eval::windows(protocol, &scene.norm);
+    crate::figures::crops(
+        &ProbeResults::crops_path(&paths.out, fold),
+        &scene,
+        &windows,
+    )?;
+    add_scene(&mut test, &scene, &models, config, &device)?;
     if train.y.is_empty() || test.y.is_empty() {
         return Err(Error::Data(format!(
             "fold {fold}: {} training and {} test windows to probe",
