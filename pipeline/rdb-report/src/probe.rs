@@ -155,21 +155,17 @@ pub fn probe_fold(fold: &str, config: &TrainConfig, paths: &ReportPaths) -> Resu
     let (mut train, mut test) = (Samples::default(), Samples::default());
     let training = config.training_scenes(fold)?;
     let trains_d = config.b.d_scene_count(fold, training.len())?;
-    let load = |name: &str| -> Result<(EvalScene, Protocol)> {
-        let log = rdb_log::SceneLog::open(&paths.logs.join(format!("{name}.mcap")))?;
-        let protocol = log.meta().protocol;
-        let scene = EvalScene::load(&paths.tables, &paths.logs, name, protocol, encode)?;
-        Ok((scene, protocol))
-    };
+    let load = |name: &str| EvalScene::load_own(&paths.tables, &paths.logs, name, encode);
     // Where the training scenes D never saw start among the training samples.
     let mut unseen_from = None;
     for (i, name) in training.iter().enumerate() {
         if i == trains_d {
             unseen_from = Some(train.y.len());
         }
-        add_scene(&mut train, &load(name)?.0, &models, config, &device)?;
+        add_scene(&mut train, &load(name)?, &models, config, &device)?;
     }
-    let (scene, protocol) = load(fold)?;
+    let scene = load(fold)?;
+    let protocol = scene.protocol;
     let windows = rdb_eval::windows(protocol, &scene.norm);
     crate::figures::crops(
         &ProbeResults::crops_path(&paths.out, fold),

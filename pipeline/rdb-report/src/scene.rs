@@ -45,6 +45,31 @@ impl EvalScene {
     ) -> Result<Self> {
         let log = logs.join(format!("{name}.mcap"));
         let scene_log = rdb_log::SceneLog::open(&log)?;
+        Self::from_log(tables, log, &scene_log, name, protocol, encode)
+    }
+
+    /// As [`EvalScene::load`], under the protocol the log was ingested for.
+    pub(crate) fn load_own(
+        tables: &Path,
+        logs: &Path,
+        name: &str,
+        encode: impl FnOnce(&[Vec<u8>]) -> Result<Vec<Vec<f32>>>,
+    ) -> Result<Self> {
+        let log = logs.join(format!("{name}.mcap"));
+        let scene_log = rdb_log::SceneLog::open(&log)?;
+        let protocol = scene_log.meta().protocol;
+        Self::from_log(tables, log, &scene_log, name, protocol, encode)
+    }
+
+    /// The scene from its opened log, under `protocol`.
+    fn from_log(
+        tables: &Path,
+        log: PathBuf,
+        scene_log: &rdb_log::SceneLog,
+        name: &str,
+        protocol: Protocol,
+        encode: impl FnOnce(&[Vec<u8>]) -> Result<Vec<Vec<f32>>>,
+    ) -> Result<Self> {
         let meta = scene_log.meta().clone();
         let times: HashMap<i64, u64> = scene_log
             .agent_states()?
