@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use rdb_core::TrainConfig;
+use rdb_core::{Task, TrainConfig};
 
 use crate::Error;
 
@@ -12,6 +12,8 @@ use crate::Error;
 pub struct ReportBenchConfig {
     /// The fold (test scene).
     pub fold: String,
+    /// The task whose defaults the config starts from.
+    pub task: Task,
     /// The config the fold was trained with.
     pub config: TrainConfig,
     /// The frame and agent tables.
@@ -53,7 +55,7 @@ pub fn bench_report(config: &ReportBenchConfig) -> Result<ReportBench, Error> {
         out: out.path().join("bench"),
     };
     let started = Instant::now();
-    let r = rdb_report::report_fold(&config.fold, &config.config, &paths, &Quiet)?;
+    let r = rdb_report::report_fold(&config.fold, config.task, &config.config, &paths, &Quiet)?;
     let seconds = started.elapsed().as_secs_f64();
     let mut phases = r.phases.clone();
     phases.push(("run-wide documents".to_string(), seconds - r.seconds));

@@ -797,7 +797,8 @@ impl BConfig {
 }
 
 /// A task's defaults: the crowd scenes, or the robot task's configurations.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Task {
     /// The five ETH/UCY scenes, leave-one-out.
     #[default]

@@ -6,6 +6,7 @@ use std::path::Path;
 
 use base64::Engine;
 use plotters::prelude::*;
+use rdb_core::Task;
 use rdb_eval::{AVERAGE, Metrics, Protocol, Score};
 
 use crate::figures::{line_key, model_colour, png, s};
@@ -178,22 +179,26 @@ fn fold_sections(
     }
     temperature(&out.join("figures/temperature.png"), folds)?;
 
+    // Only the crowd folds make up the paper's five-scene average.
+    let crowd = m.protocols.contains_key(&Protocol::Paper);
+    let coverage = match (crowd, complete) {
+        (false, _) => "",
+        (true, true) => " All five leave-one-out folds are present.",
+        (true, false) => {
+            " Not every fold is present yet: run `just report-all` (after `just train-all`) for the five-scene averages the paper reports."
+        }
+    };
     doc.extend([
         Block::Para(format!(
-            "Folds reported: {}. {} Every number below is computed by `rdb report` from the review logs' predictions; `average` is the mean over the folds listed{}.",
+            "Folds reported: {}.{coverage} Every number below is computed by `rdb report` from the review logs' predictions; `average` is the mean over the folds listed{}.",
             fold_names.join(", "),
-            if complete {
-                "All five leave-one-out folds are present."
-            } else {
-                "Not every fold is present yet: run `just report-all` (after `just train-all`) for the five-scene averages the paper reports."
-            },
-            if complete {
-                ""
-            } else {
+            if crowd && !complete {
                 " (so it is not the paper's five-scene average)"
+            } else {
+                ""
             }
         )),
-        Block::Code(format!("rdb report --fold {}", fold_names.join(","))),
+        Block::Code(report_commands(folds)),
     ]);
     eval_settings(doc, folds);
 
@@ -207,9 +212,13 @@ fn fold_sections(
         best,
     };
     goals(doc, &c);
-    table_i(doc, &c);
-    table_ii(doc, &c);
-    benchmark(doc, &c);
+    if crowd {
+        table_i(doc, &c);
+        table_ii(doc, &c);
+    }
+    if m.protocols.contains_key(&Protocol::Benchmark) {
+        benchmark(doc, &c);
+    }
     calibration(doc, &c);
     reconstruction(doc, &c);
     robot(doc, &c);
@@ -217,6 +226,26 @@ fn fold_sections(
     figures(doc, &c);
     speed(doc, &c);
     Ok(())
+}
+
+/// The commands that report these folds, one per task (without `--task`
+/// for results that did not record theirs).
+fn report_commands(folds: &[FoldResults]) -> String {
+    let mut groups: Vec<(Option<Task>, Vec<&str>)> = Vec::new();
+    for f in folds {
+        match groups.iter_mut().find(|(t, _)| *t == f.task) {
+            Some((_, names)) => names.push(&f.fold),
+            None => groups.push((f.task, vec![&f.fold])),
+        }
+    }
+    groups
+        .iter()
+        .map(|(task, names)| match task {
+            Some(t) => format!("rdb report --task {t} --fold {}", names.join(",")),
+            None => format!("rdb report --fold {}", names.join(",")),
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 /// The evaluation settings the folds were predicted with, once if they
@@ -733,7 +762,8 @@ fn robot(doc: &mut Vec<Block>, c: &FoldDoc) {
             "Robot task (normalised pixels, observe 12, predict 32)".to_string(),
         ));
         doc.push(Block::Para(format!(
-            "Trained on the four clockwise gear configurations, tested on the anticlockwise one (`rdb train --task robot --fold robot_acw`). ADE / FDE over every 44-frame window, means over windows; `{best}` is the best of {samples} rollouts; `still` holds the last observed position (the gripper hovers over every gear, so standing still is a floor to beat). The paper reports ADE only."
+            "{} ADE / FDE over every 44-frame window, means over windows; `{best}` is the best of {samples} rollouts; `still` holds the last observed position (the gripper hovers over every gear, so standing still is a floor to beat). The paper reports ADE only; its RDB trained on four clockwise configurations and tested on an anticlockwise one (docs/robot.md).",
+            robot_training(c.folds)
         )));
         let test_scenes: Vec<&String> = robot.keys().filter(|k| *k != AVERAGE).collect();
         let mut header = vec!["model".to_string()];
@@ -769,6 +799,28 @@ fn robot(doc: &mut Vec<Block>, c: &FoldDoc) {
         .collect();
         doc.push(Block::Table(header, rows));
     }
+}
+
+/// What each robot fold trained on, from its config: the configurations
+/// that are neither its test nor `test_only`.
+fn robot_training(folds: &[FoldResults]) -> String {
+    folds
+        .iter()
+        .filter(|f| f.metrics.contains_key(&Protocol::Robot))
+        .filter_map(|f| {
+            let train = f.config.training_scenes(&f.fold).ok()?;
+            let named = match train.as_slice() {
+                [first, .., last] if train.len() > 4 => format!("`{first}` .. `{last}`"),
+                _ => train.iter().map(|s| format!("`{s}`")).collect::<Vec<_>>().join(", "),
+            };
+            Some(format!(
+                "Fold `{}` trained on {} configurations ({named}) and is scored on its own configuration.",
+                f.fold,
+                train.len()
+            ))
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// ADE / FDE against D's temperature.
@@ -1460,11 +1512,39 @@ mod tests {
     }
 
     #[test]
+    fn a_robot_fold_alone_shows_its_task_and_no_crowd_table() {
+        let config = rdb_core::TrainConfig::load(Task::RobotDrawn, None, &[]).unwrap();
+        let mut fold = FoldResults::new("robot_drawn_acw", Task::RobotDrawn, &config);
+        let score = Score {
+            ade: 0.1,
+            fde: 0.2,
+            windows: 1,
+            agents: 1,
+            nll: None,
+            coverage_1sigma: None,
+            coverage_2sigma: None,
+        };
+        fold.insert(Protocol::Robot, "rdb", 32, score);
+        let folds = [fold];
+        let m = metrics(&folds, &[]);
+        let out = tempfile::tempdir().unwrap();
+        let mut doc = Vec::new();
+        fold_sections(&mut doc, out.path(), &folds, &m).unwrap();
+        let text = markdown(&doc);
+        for crowd in ["## Table I", "## Table II", "## Benchmark", "five-scene"] {
+            assert!(!text.contains(crowd), "{crowd} in a robot report:\n{text}");
+        }
+        assert!(text.contains("rdb report --task robot-drawn --fold robot_drawn_acw"));
+        assert!(text.contains("trained on 16 configurations (`robot_drawn01` .. `robot_drawn16`)"));
+        assert!(text.contains("| rdb | 0.100 / 0.200 |"), "{text}");
+    }
+
+    #[test]
     fn the_eval_settings_are_shown_once_or_per_group_of_folds() {
         let fold = |name: &str, mirror| {
             let mut config = rdb_core::TrainConfig::default();
             config.eval.mirror = mirror;
-            FoldResults::new(name, &config)
+            FoldResults::new(name, rdb_core::Task::Crowd, &config)
         };
         let codes = |doc: &[Block]| -> Vec<String> {
             doc.iter()

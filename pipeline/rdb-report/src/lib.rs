@@ -25,7 +25,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use rdb_core::scores::ScoreRow;
-use rdb_core::{BInputs, Contract, Space, TrainConfig};
+use rdb_core::{BInputs, Contract, Space, Task, TrainConfig};
 use rdb_eval::{
     Accumulator, AgentScore, AgentWindow, CvNoise, Forecast, Pick, Protocol, Window, WindowScore,
 };
@@ -521,13 +521,14 @@ fn spread_floor(protocol: Protocol) -> f64 {
 /// run's documents.
 pub fn report_fold(
     fold: &str,
+    task: Task,
     config: &TrainConfig,
     paths: &ReportPaths,
     reporter: &dyn Reporter,
 ) -> Result<FoldResults> {
     let contract = open_fold(fold, config, paths)?;
     let key = plan::fold_key(fold, config, paths)?;
-    score_fold(fold, &contract, &key, config, paths, reporter)
+    score_fold(fold, &contract, &key, task, config, paths, reporter)
 }
 
 /// A fold's results, scored by [`report_fold_once`] or read back.
@@ -545,6 +546,7 @@ pub struct FoldReport {
 /// back, and the run's documents rebuilt only if they are older.
 pub fn report_fold_once(
     fold: &str,
+    task: Task,
     config: &TrainConfig,
     paths: &ReportPaths,
     reporter: &dyn Reporter,
@@ -552,7 +554,7 @@ pub fn report_fold_once(
     let contract = open_fold(fold, config, paths)?;
     let unit = plan::fold_unit(fold, config, paths)?;
     if !unit.done {
-        let results = score_fold(fold, &contract, &unit.key, config, paths, reporter)?;
+        let results = score_fold(fold, &contract, &unit.key, task, config, paths, reporter)?;
         return Ok(FoldReport {
             results,
             reused: false,
@@ -573,6 +575,7 @@ fn score_fold(
     fold: &str,
     contract: &FoldContract,
     key: &str,
+    task: Task,
     config: &TrainConfig,
     paths: &ReportPaths,
     reporter: &dyn Reporter,
@@ -598,7 +601,7 @@ fn score_fold(
     let mut list: Vec<Model> = models.b.iter().map(|(i, _)| Model::Learned(*i)).collect();
     list.extend([Model::ConstVel, Model::Linear, Model::Still]);
 
-    let mut results = FoldResults::new(fold, config);
+    let mut results = FoldResults::new(fold, task, config);
     let mut score_rows: Vec<ScoreRow> = Vec::new();
     let mut predict_seconds = 0.0;
     let mut agent_windows = 0usize;

@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use rdb_core::TrainConfig;
+use rdb_core::{Task, TrainConfig};
 use rdb_eval::{CvNoise, ModelScores, Protocol, Score};
 use serde::{Deserialize, Serialize};
 
@@ -25,6 +25,10 @@ pub struct SweepPoint {
 pub struct FoldResults {
     /// The test scene.
     pub fold: String,
+    /// The task whose config the fold trained with; `None` in results
+    /// written before the task was recorded.
+    #[serde(default)]
+    pub task: Option<Task>,
     /// `protocol -> model -> horizon -> score`, the fold's test set as one scene.
     pub metrics: BTreeMap<Protocol, ModelScores>,
     /// `protocol -> model -> mean displacement error at each predicted step`.
@@ -58,9 +62,10 @@ pub struct FoldResults {
 
 impl FoldResults {
     /// An empty result for `fold`.
-    pub(crate) fn new(fold: &str, config: &TrainConfig) -> Self {
+    pub(crate) fn new(fold: &str, task: Task, config: &TrainConfig) -> Self {
         Self {
             fold: fold.to_string(),
+            task: Some(task),
             metrics: BTreeMap::new(),
             step_errors: BTreeMap::new(),
             sweep: Vec::new(),
@@ -185,7 +190,7 @@ mod tests {
     fn a_fold_file_keeps_its_config_as_a_table_and_reads_an_older_ones_toml() {
         let mut config = TrainConfig::default();
         config.eval.mirror = rdb_core::Mirror::Off;
-        let results = FoldResults::new("hotel", &config);
+        let results = FoldResults::new("hotel", rdb_core::Task::Crowd, &config);
         let json = serde_json::to_value(&results).unwrap();
         assert!(json["config"]["eval"].is_object());
         let back: FoldResults = serde_json::from_value(json.clone()).unwrap();
@@ -194,9 +199,11 @@ mod tests {
         let mut older = json;
         let fields = older.as_object_mut().unwrap();
         fields.remove("config");
+        fields.remove("task");
         fields.insert("config_toml".into(), config.to_toml().into());
         let read: FoldResults = serde_json::from_value(older.clone()).unwrap();
         assert_eq!(read.config, config);
+        assert_eq!(read.task, None);
 
         older["config_toml"] = "eval = 3".into();
         let err = serde_json::from_value::<FoldResults>(older).unwrap_err();

@@ -148,6 +148,7 @@ fn bench_report(args: ReportBenchArgs) -> anyhow::Result<()> {
     let paths = args.inputs.data.paths(std::path::PathBuf::new());
     let r = rdb_bench::bench_report(&rdb_bench::ReportBenchConfig {
         fold: args.fold.clone(),
+        task: args.inputs.task(),
         config: args.inputs.config()?,
         tables: paths.tables,
         checkpoints: paths.checkpoints,

@@ -110,6 +110,11 @@ impl ReportInputs {
         args
     }
 
+    /// The task whose defaults the config starts from.
+    pub(crate) fn task(&self) -> Task {
+        self.task
+    }
+
     /// The resolved config.
     pub(crate) fn config(&self) -> anyhow::Result<TrainConfig> {
         TrainConfig::load(self.task, self.config.as_deref(), &self.sets)
@@ -186,9 +191,10 @@ impl ReportCommand {
         for fold in &folds {
             let bars = StageBars::default();
             let r = if self.rescore {
-                rdb_report::report_fold(fold, &config, &paths, &bars)?
+                rdb_report::report_fold(fold, self.inputs.task(), &config, &paths, &bars)?
             } else {
-                let report = rdb_report::report_fold_once(fold, &config, &paths, &bars)?;
+                let report =
+                    rdb_report::report_fold_once(fold, self.inputs.task(), &config, &paths, &bars)?;
                 if report.reused {
                     println!(
                         "fold {fold}: nothing it reads has changed since its report; \
