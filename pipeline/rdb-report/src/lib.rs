@@ -147,27 +147,15 @@ fn window_seed(seed: u64, scene: &str, model: &str, start: usize) -> u64 {
     u64::from_str_radix(&digest[..16], 16).unwrap_or(seed)
 }
 
-/// The scenes of a fold: its own log, under the protocol it was ingested
-/// for (paper or robot), and the benchmark logs of its test set.
-fn fold_scenes(fold: &str, logs: &Path, manifest: &Path) -> Result<Vec<(String, Protocol)>> {
-    let log = logs.join(format!("{fold}.mcap"));
-    let own = rdb_log::SceneLog::open(&log)?.meta().protocol;
-    if own == Protocol::Benchmark {
-        return Err(Error::Data(format!(
-            "{}: a fold's test log is a paper or robot log, this one is for protocol {own}",
-            log.display()
-        )));
-    }
+/// The benchmark logs of the fold's test set, from the manifest.
+fn benchmark_scenes(fold: &str, manifest: &Path) -> Result<Vec<String>> {
     let manifest = rdb_core::Manifest::load(manifest)?;
-    let mut scenes = vec![(fold.to_string(), own)];
-    scenes.extend(
-        manifest
-            .scene
-            .iter()
-            .filter(|s| s.protocol == Protocol::Benchmark && s.test_set.as_deref() == Some(fold))
-            .map(|s| (s.name.clone(), Protocol::Benchmark)),
-    );
-    Ok(scenes)
+    Ok(manifest
+        .scene
+        .into_iter()
+        .filter(|s| s.protocol == Protocol::Benchmark && s.test_set.as_deref() == Some(fold))
+        .map(|s| s.name)
+        .collect())
 }
 
 /// Predicts every window of `scene` with `model`.
@@ -607,8 +595,19 @@ fn score_fold(
     let mut agent_windows = 0usize;
     let mut scenes = Vec::new();
     let mut own_forecasts = None;
-    for (name, protocol) in fold_scenes(fold, &paths.logs, &paths.manifest)? {
-        let scene = EvalScene::load(&paths.tables, &paths.logs, &name, protocol, encode)?;
+    // The fold's own log (paper or robot), then its test set's benchmark logs.
+    let own = EvalScene::load_own(&paths.tables, &paths.logs, fold, encode)?;
+    let benchmark = benchmark_scenes(fold, &paths.manifest)?;
+    for scene in std::iter::once(Ok(own)).chain(benchmark.iter().map(|name| {
+        EvalScene::load(
+            &paths.tables,
+            &paths.logs,
+            name,
+            Protocol::Benchmark,
+            encode,
+        )
+    })) {
+        let scene = scene?;
         contract
             .file
             .check_tables(&paths.tables, &scene.name, &scene.tables)?;

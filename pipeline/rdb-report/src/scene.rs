@@ -48,7 +48,9 @@ impl EvalScene {
         Self::from_log(tables, log, &scene_log, name, protocol, encode)
     }
 
-    /// As [`EvalScene::load`], under the protocol the log was ingested for.
+    /// As [`EvalScene::load`], under the protocol the log was ingested for,
+    /// which must be a fold's (paper or robot): a benchmark log is only
+    /// ever scored beside a fold's own, so it is refused before encoding.
     pub(crate) fn load_own(
         tables: &Path,
         logs: &Path,
@@ -58,6 +60,12 @@ impl EvalScene {
         let log = logs.join(format!("{name}.mcap"));
         let scene_log = rdb_log::SceneLog::open(&log)?;
         let protocol = scene_log.meta().protocol;
+        if protocol == Protocol::Benchmark {
+            return Err(Error::Data(format!(
+                "{}: a fold's test log is a paper or robot log, this one is for protocol {protocol}",
+                log.display()
+            )));
+        }
         Self::from_log(tables, log, &scene_log, name, protocol, encode)
     }
 
@@ -151,5 +159,42 @@ impl EvalScene {
                 self.name
             ))
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_benchmark_log_is_refused_as_a_folds_own_before_its_frames_are_encoded() {
+        let dir = tempfile::tempdir().unwrap();
+        let meta = SceneMeta {
+            name: "eth_bench".into(),
+            fps: 2.5,
+            width: 64,
+            height: 64,
+            homography: None,
+            frames_source: rdb_core::FramesSource::Rendered,
+            annotation_file: "world.txt".into(),
+            annotation_sha256: String::new(),
+            protocol: Protocol::Benchmark,
+            video_file: None,
+        };
+        let path = dir.path().join("eth_bench.mcap");
+        rdb_log::SceneLogWriter::create(&path, &meta, None)
+            .unwrap()
+            .finish()
+            .unwrap();
+        let err = EvalScene::load_own(dir.path(), dir.path(), "eth_bench", |_| {
+            panic!("a refused log is never encoded")
+        })
+        .err()
+        .expect("a benchmark log is not a fold's own");
+        let text = err.to_string();
+        assert!(
+            text.contains("eth_bench.mcap") && text.contains("protocol benchmark"),
+            "{text}"
+        );
     }
 }

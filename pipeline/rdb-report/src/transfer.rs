@@ -284,17 +284,10 @@ pub fn transfer(
     let random_b = rdb_models::feed::untrained_b(&target.config, S, Space::Image);
 
     let device = rdb_models::cpu_device();
-    let (scene_name, protocol) = crate::fold_scenes(&target.fold, &paths.logs, &paths.manifest)?
-        .into_iter()
-        .next()
-        .ok_or_else(|| Error::Data(format!("fold {} has no test log", target.fold)))?;
-    let scene = EvalScene::load(
-        &paths.tables,
-        &paths.logs,
-        &scene_name,
-        protocol,
-        |images| Ok(rdb_models::encode_all(&tgt.r, images, &device)?),
-    )?;
+    let scene = EvalScene::load_own(&paths.tables, &paths.logs, &target.fold, |images| {
+        Ok(rdb_models::encode_all(&tgt.r, images, &device)?)
+    })?;
+    let protocol = scene.protocol;
     let windows = rdb_eval::windows(protocol, &scene.coords);
 
     let mut plans: Vec<(TransferRow, RowModules)> = Vec::new();
