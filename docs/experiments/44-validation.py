@@ -7,13 +7,16 @@ usage:
 
 Each run dir holds one robot fold's report (`rdb report --task robot-drawn
 --fold robot_drawn128_val`, or `..._acw`); the run's one robot fold is read.
-A setting never run on the test shows "–" there.
+A setting never run on the test shows "–" there. The `rdb` columns are the
+scene-reading B's, whatever `b.inputs` names it (`b_s_h` for `"s,h"`).
 """
 import json
 import sys
 from pathlib import Path
 
 MODELS = ["rdb@mean", "b_lstm@mean", "rdb@best20", "b_lstm@best20"]
+# Every model of a robot report that is not the scene-reading B.
+OTHERS = {"b_lstm", "const_vel", "linear", "still", "cv_sampled"}
 
 
 def fold(run: str) -> dict:
@@ -23,7 +26,8 @@ def fold(run: str) -> dict:
 
 
 def cells(m: dict) -> list:
-    ade = lambda k: m[k]["32"]["ade"]
+    (scene_b,) = (k for k in m if "@" not in k and k not in OTHERS)
+    ade = lambda k: m[k.replace("rdb", scene_b, 1)]["32"]["ade"]
     return [f"{ade(k):.3f}" for k in MODELS] + [f"{ade('rdb@mean') / ade('b_lstm@mean'):.2f}"]
 
 
